@@ -1,0 +1,64 @@
+//! `laxity`: the command-line toolkit of the laxity instrument.
+//!
+//! Each subcommand is one module of the library; this file only dispatches and
+//! turns errors into one line on stderr and a non-zero exit.
+
+use laxity_host::error::{Error, Result};
+use std::process::ExitCode;
+
+/// One subcommand: name, one-line summary, entry point taking the remaining arguments.
+type Entry = (&'static str, &'static str, fn(lexopt::Parser) -> Result<()>);
+
+/// Every subcommand, in data-flow order.
+const COMMANDS: &[Entry] = &[("version", "print the version and protocol", cmd_version)];
+
+fn cmd_version(_: lexopt::Parser) -> Result<()> {
+    println!(
+        "laxity {} (protocol version {}, schema {:016x})",
+        env!("CARGO_PKG_VERSION"),
+        laxity_shared::protocol::PROTOCOL_VERSION,
+        laxity_shared::protocol::SCHEMA_FINGERPRINT
+    );
+    Ok(())
+}
+
+fn usage() -> String {
+    let mut s = String::from("usage: laxity <command> [options]\n\ncommands:\n");
+    for (name, summary, _) in COMMANDS {
+        s.push_str(&format!("  {name:<12} {summary}\n"));
+    }
+    s.push_str("\n`laxity <command> --help` shows the options of a command.\n");
+    s
+}
+
+fn run() -> Result<()> {
+    let mut args = std::env::args_os().skip(1);
+    let Some(cmd) = args.next() else {
+        print!("{}", usage());
+        return Ok(());
+    };
+    let cmd = cmd.to_string_lossy().into_owned();
+    if matches!(cmd.as_str(), "help" | "--help" | "-h") {
+        print!("{}", usage());
+        return Ok(());
+    }
+    if matches!(cmd.as_str(), "--version" | "-V") {
+        return cmd_version(lexopt::Parser::from_args(args));
+    }
+    match COMMANDS.iter().find(|(name, _, _)| *name == cmd) {
+        Some((_, _, f)) => f(lexopt::Parser::from_args(args)),
+        None => Err(Error::new(format!(
+            "unknown command `{cmd}`; run `laxity help` for the list"
+        ))),
+    }
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("laxity: error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

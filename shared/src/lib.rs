@@ -1,0 +1,13 @@
+//! Common crate of the laxity instrument, used by the firmware and the host.
+//!
+//! * [`units`]: axis order, internal units, signs, test labels, sides and
+//!   conditions: the one convention of the project.
+//! * [`protocol`]: the wire messages of both directions.
+//! * [`framing`]: `COBS(postcard ‖ CRC-32) ‖ 0x00` encoder, streaming decoder
+//!   and sequence-gap accounting.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![deny(missing_docs)]
+
+pub mod framing;
+pub mod protocol;
+pub mod units;
