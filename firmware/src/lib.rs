@@ -3,4 +3,6 @@
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
 
+pub mod chips;
+pub mod drivers;
 pub mod traits;
