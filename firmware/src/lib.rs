@@ -1,6 +1,24 @@
 //! Firmware library of the laxity instrument: drivers, on-device maths,
 //! acquisition, safety. Board-independent and tested on the host.
+//!
+//! * [`app`]: the application ([`app::App`]): sampling, commands, streaming.
+//! * [`safety`]: soft limits and hard caps.
+//! * [`labelled`]: the labelled-test state machine.
+//! * [`txq`]: the bounded transmit queue and its drop policy.
+//! * [`traits`]: the hardware traits the application is written against.
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
 
+#[macro_use]
+mod fmt;
+
+pub mod app;
+pub mod labelled;
+pub mod safety;
 pub mod traits;
+pub mod txq;
+
+#[cfg(test)]
+mod app_tests;
+
+pub use app::{App, AppConfig};

@@ -8,6 +8,9 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 
+pub mod calibration;
 pub mod framing;
+pub mod kinematics;
 pub mod protocol;
+pub mod real;
 pub mod units;
