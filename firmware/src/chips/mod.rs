@@ -16,6 +16,7 @@
 
 pub mod ads131m06;
 pub mod as5047p;
+pub mod rig;
 
 use core::cell::RefCell;
 use embedded_hal::spi::{ErrorKind, ErrorType, Operation, SpiDevice};

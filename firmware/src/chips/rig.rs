@@ -1,0 +1,419 @@
+//! The virtual rig of the emulated board: a virtual knee loaded by a scripted
+//! examiner, seen through a simulated six-axis load cell (ADS131M06 model) and
+//! the six-joint linkage (six AS5047P models).
+//!
+//! Per sample tick, [`Rig::step`] takes the examiner's load `F(t)` (N, N·mm,
+//! about the joint origin, joint frame) from [`SCRIPT`], computes the knee's
+//! displacement `X = X0 + C F` ([`VirtualKnee`]), and feeds the chips:
+//! * load cell: `F` is moved to the sensor frame (inverse of the calibration's
+//!   transfer), turned into bridge counts by solving `M c = F_sensor` with the
+//!   calibration matrix `M`, offset by constant bridge offsets (what a tare
+//!   removes), and delivered to the ADC model as input voltages at its PGA gain;
+//! * linkage: `X` becomes the tibia pose (Grood & Suntay, `pose_from_jcs`), the
+//!   six joint angles come from the linkage's inverse kinematics (Newton from the
+//!   previous solution), then encoder counts (nearest count, wrap, zero offsets).
+//!
+//! The knee here is a small stand-in (linear compliance about a neutral pose)
+//! until the team's virtual-knee core (`laxity_shared::knee`) is merged.
+
+use super::ads131m06::Ads131m06Model;
+use super::as5047p::As5047pModel;
+use crate::app::AppConfig;
+use crate::drivers::ads131m06::{Config as AdcConfig, Gain, Osr};
+use core::cell::RefCell;
+use laxity_shared::kinematics::{
+    counts_from_angles, inverse, pose_from_jcs, Geometry, IkError, IkOptions,
+};
+use laxity_shared::protocol::{Calibration, Limits};
+use laxity_shared::real::solve;
+use laxity_shared::units::DOF;
+
+/// Flexion angle of the scripted session (deg, positive in flexion).
+pub const FLEXION_DEG: f32 = 30.0;
+
+/// Compliance matrix of the intact knee at 30° flexion, upper triangle row by
+/// row in units of 1e-5 (mm/N, 1/N, rad/(N·mm)), axis order AP, PD, ML, AA, IE,
+/// FE. Source: `shared/reference/thesis_compliance_tables.json` (thesis Tables
+/// 4.2–4.5, one cadaveric left knee), entry `flexion_deg = 30, condition =
+/// intact`; a copy of that file is `tests/data/thesis_compliance_tables.json`.
+pub const COMPLIANCE_30_INTACT_UPPER_E5: [&[f64]; DOF] = [
+    &[2991.3, 572.9, 5793.4, 92.5, 42.1, -180.0],
+    &[8559.8, -5852.4, -7.6, 1.6, -312.3],
+    &[16999.8, 190.3, 68.3, -56.0],
+    &[9.8, 8.5, -18.4],
+    &[21.2, -26.3],
+    &[126.7],
+];
+
+/// Expand a symmetric upper triangle scaled by 1e-5 into a full matrix.
+pub fn expand_upper(upper: &[&[f64]; DOF], scale: f64) -> [[f64; DOF]; DOF] {
+    let mut c = [[0.0; DOF]; DOF];
+    for (i, row) in upper.iter().enumerate() {
+        for (k, v) in row.iter().enumerate() {
+            let j = i + k;
+            c[i][j] = v * scale;
+            c[j][i] = v * scale;
+        }
+    }
+    c
+}
+
+/// A keyframe of the examiner's load profile.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Keyframe {
+    /// Time from the start of the script (s).
+    pub t_s: f32,
+    /// Load about the joint origin (N, N·mm), axis order.
+    pub load: [f32; DOF],
+}
+
+const fn kf(t_s: f32, fx: f32, my: f32) -> Keyframe {
+    Keyframe {
+        t_s,
+        load: [fx, 0.0, 0.0, 0.0, my, 0.0],
+    }
+}
+
+/// Soft limit on |Fx| (AP force) the emulated board boots with (N); the script
+/// exceeds it once.
+pub const SOFT_LIMIT_AP_N: f32 = 100.0;
+
+/// Peak anterior force of the script, above [`SOFT_LIMIT_AP_N`] (N).
+pub const SCRIPT_PEAK_AP_N: f32 = 120.0;
+
+/// Peak posterior force of the script (N).
+pub const SCRIPT_MIN_AP_N: f32 = -60.0;
+
+/// The examiner's load profile: rest (for the tare), a Lachman-like anterior-
+/// posterior force ramp with a small internal-rotation moment, then an anterior
+/// push that exceeds the soft limit, then rest. Piecewise linear between keyframes.
+pub const SCRIPT: [Keyframe; 9] = [
+    kf(0.0, 0.0, 0.0),
+    kf(0.4, 0.0, 0.0),
+    kf(1.2, 60.0, 400.0),
+    kf(2.0, SCRIPT_MIN_AP_N, -400.0),
+    kf(2.6, 0.0, 0.0),
+    kf(3.2, SCRIPT_PEAK_AP_N, 0.0),
+    kf(3.5, SCRIPT_PEAK_AP_N, 0.0),
+    kf(4.1, 0.0, 0.0),
+    kf(4.6, 0.0, 0.0),
+];
+
+/// Duration of [`SCRIPT`] (s).
+pub const SCRIPT_END_S: f32 = SCRIPT[SCRIPT.len() - 1].t_s;
+
+/// The scripted load at `t_s` (held at the ends).
+pub fn script_load(t_s: f32) -> [f32; DOF] {
+    let s = &SCRIPT;
+    if t_s <= s[0].t_s {
+        return s[0].load;
+    }
+    for w in s.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if t_s <= b.t_s {
+            let f = (t_s - a.t_s) / (b.t_s - a.t_s);
+            let mut out = a.load;
+            for (o, (x, y)) in out.iter_mut().zip(a.load.iter().zip(b.load.iter())) {
+                *o = x + f * (y - x);
+            }
+            return out;
+        }
+    }
+    s[s.len() - 1].load
+}
+
+/// Linear compliance about a neutral pose: `X = X0 + C F` (mm, rad; N, N·mm).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VirtualKnee {
+    /// Compliance matrix (mm/N, 1/N, rad/(N·mm)).
+    pub compliance: [[f64; DOF]; DOF],
+    /// Neutral joint coordinates `X0` (mm, rad).
+    pub neutral: [f64; DOF],
+}
+
+impl VirtualKnee {
+    /// The intact knee at 30° flexion (neutral: pure flexion, `rz = −30°`).
+    pub fn intact_30() -> Self {
+        let mut neutral = [0.0; DOF];
+        neutral[5] = -(FLEXION_DEG as f64).to_radians();
+        Self {
+            compliance: expand_upper(&COMPLIANCE_30_INTACT_UPPER_E5, 1e-5),
+            neutral,
+        }
+    }
+
+    /// Displacement under `load`.
+    pub fn displacement(&self, load: &[f64; DOF]) -> [f64; DOF] {
+        let mut x = self.neutral;
+        for (xi, row) in x.iter_mut().zip(self.compliance.iter()) {
+            for (c, f) in row.iter().zip(load.iter()) {
+                *xi += c * f;
+            }
+        }
+        x
+    }
+}
+
+/// The simulated load cell: its calibration (what the firmware is given),
+/// constant bridge offsets and the ADC gain the firmware configures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadCell {
+    /// The calibration of this cell.
+    pub calibration: Calibration,
+    /// Bridge offsets at zero load (counts).
+    pub offsets_counts: [f32; DOF],
+    /// PGA gain configured in the ADC.
+    pub gain: u32,
+}
+
+impl LoadCell {
+    /// A cell with 1 % cross-talk, the sensor 60 mm proximal of the joint origin
+    /// and turned 90° about the tibial axis, and non-zero bridge offsets.
+    pub fn emulated(gain: u32) -> Self {
+        let f = 500.0 / 8_388_608.0; // N per count at full scale
+        let m = 50_000.0 / 8_388_608.0; // N·mm per count
+        let mut matrix = [[0.0f32; DOF]; DOF];
+        for (i, row) in matrix.iter_mut().enumerate() {
+            let s = if i < 3 { f } else { m };
+            for (j, x) in row.iter_mut().enumerate() {
+                *x = if i == j {
+                    s * (1.0 + 0.02 * i as f32)
+                } else {
+                    0.01 * s * if (i + j) % 2 == 0 { 1.0 } else { -1.0 }
+                };
+            }
+        }
+        Self {
+            calibration: Calibration {
+                id: 42,
+                matrix,
+                sensor_to_joint_mm: [0.0, -60.0, 0.0],
+                // Ry(90°): sensor x = joint -z, sensor z = joint x.
+                sensor_to_joint_rot: [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]],
+            },
+            offsets_counts: [12_000.0, -8_000.0, 5_000.0, -3_000.0, 20_000.0, -15_000.0],
+            gain,
+        }
+    }
+
+    /// Sensor-frame load of a joint load: inverse of the firmware's transfer
+    /// (`f_j = R f`, `m_j = R (m − r × f)`, `r` the joint origin in the sensor frame).
+    pub fn sensor_load(&self, joint: &[f32; DOF]) -> [f32; DOF] {
+        let r = &self.calibration.sensor_to_joint_rot;
+        let rt = |v: [f32; 3]| {
+            [
+                r[0][0] * v[0] + r[1][0] * v[1] + r[2][0] * v[2],
+                r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
+                r[0][2] * v[0] + r[1][2] * v[1] + r[2][2] * v[2],
+            ]
+        };
+        let f = rt([joint[0], joint[1], joint[2]]);
+        let mr = rt([joint[3], joint[4], joint[5]]);
+        let o = self.calibration.sensor_to_joint_mm;
+        let rxf = [
+            o[1] * f[2] - o[2] * f[1],
+            o[2] * f[0] - o[0] * f[2],
+            o[0] * f[1] - o[1] * f[0],
+        ];
+        [
+            f[0],
+            f[1],
+            f[2],
+            mr[0] + rxf[0],
+            mr[1] + rxf[1],
+            mr[2] + rxf[2],
+        ]
+    }
+
+    /// Bridge counts (before ADC quantisation) under a joint load.
+    pub fn counts(&self, joint: &[f32; DOF]) -> [f32; DOF] {
+        let fs = self.sensor_load(joint);
+        let c = solve(self.calibration.matrix, fs, 1e-6).unwrap_or([f32::NAN; DOF]);
+        let mut out = c;
+        for (o, off) in out.iter_mut().zip(self.offsets_counts.iter()) {
+            *o += off;
+        }
+        out
+    }
+
+    /// ADC input voltages (V) that convert to `counts` at the configured gain.
+    pub fn volts(&self, counts: &[f32; DOF]) -> [f32; DOF] {
+        let k = 1.2 / (self.gain as f32 * 8_388_608.0);
+        counts.map(|c| c * k)
+    }
+}
+
+/// The linkage as the simulator sees it: its true geometry and the last
+/// inverse-kinematics solution (the seed of the next one).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Linkage {
+    /// True geometry (the firmware is given the same one, in f32).
+    pub geometry: Geometry<f64>,
+    /// Last joint angles (rad from encoder zero).
+    pub q: [f64; DOF],
+    /// Newton iterations of the last solution.
+    pub iterations: u32,
+}
+
+impl Linkage {
+    /// The nominal linkage with encoders mounted at arbitrary zero counts (so
+    /// that the firmware's zero offsets and wrap handling are exercised).
+    pub fn emulated() -> Self {
+        let mut geometry = Geometry::<f64>::nominal();
+        geometry.zero_counts = [100, 16_000, 8_000, 4_000, 12_000, 16_380];
+        geometry.reversed = [false, true, false, false, true, false];
+        Self {
+            geometry,
+            q: [0.0; DOF],
+            iterations: 0,
+        }
+    }
+
+    /// Encoder counts that put the tibia at joint coordinates `x` (mm, rad).
+    pub fn counts(&mut self, x: &[f64; DOF]) -> Result<[u16; DOF], IkError> {
+        let target = pose_from_jcs(x);
+        let opt = IkOptions {
+            tol_mm: 1e-6,
+            tol_rad: 1e-8,
+            ..IkOptions::default()
+        };
+        let (q, it) = inverse(&self.geometry, &target, &self.q, &opt)?;
+        self.q = q;
+        self.iterations = it;
+        Ok(counts_from_angles(&self.geometry, &q, 1 << 14))
+    }
+}
+
+/// What one [`Rig::step`] applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigState {
+    /// Examiner load (N, N·mm, joint frame).
+    pub load: [f32; DOF],
+    /// Knee displacement (mm, rad).
+    pub displacement: [f64; DOF],
+    /// Encoder counts delivered, if the inverse kinematics succeeded.
+    pub encoder_counts: Option<[u16; DOF]>,
+}
+
+/// Knee, load cell and linkage together.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rig {
+    /// The knee.
+    pub knee: VirtualKnee,
+    /// The load cell.
+    pub cell: LoadCell,
+    /// The linkage.
+    pub linkage: Linkage,
+}
+
+impl Rig {
+    /// The emulated rig: intact knee at 30°, [`LoadCell::emulated`] at `gain`,
+    /// [`Linkage::emulated`].
+    pub fn emulated(gain: u32) -> Self {
+        Self {
+            knee: VirtualKnee::intact_30(),
+            cell: LoadCell::emulated(gain),
+            linkage: Linkage::emulated(),
+        }
+    }
+
+    /// Apply the load of `t_s` (script time, s) and deliver one conversion and
+    /// six angles to the chip models. If the inverse kinematics fails, the
+    /// encoders keep their previous angles and the state says so.
+    pub fn step(
+        &mut self,
+        t_s: f32,
+        adc: &RefCell<Ads131m06Model>,
+        encoders: &[RefCell<As5047pModel>; DOF],
+    ) -> RigState {
+        self.apply(script_load(t_s), adc, encoders)
+    }
+
+    /// Apply an arbitrary joint load (N, N·mm).
+    pub fn apply(
+        &mut self,
+        load: [f32; DOF],
+        adc: &RefCell<Ads131m06Model>,
+        encoders: &[RefCell<As5047pModel>; DOF],
+    ) -> RigState {
+        let l64 = load.map(|v| v as f64);
+        let x = self.knee.displacement(&l64);
+        adc.borrow_mut()
+            .convert_volts(self.cell.volts(&self.cell.counts(&load)));
+        let counts = self.linkage.counts(&x).ok();
+        if let Some(c) = counts {
+            for (e, c) in encoders.iter().zip(c) {
+                e.borrow_mut().set_angle_counts(c as u32);
+            }
+        }
+        RigState {
+            load,
+            displacement: x,
+            encoder_counts: counts,
+        }
+    }
+}
+
+/// Sample tick of the emulated board (Hz): modest, so that QEMU keeps up.
+pub const TICK_RATE_HZ: u32 = 250;
+
+/// Samples averaged by a tare on the emulated board.
+pub const TARE_SAMPLES: u16 = 50;
+
+/// ADC configuration of the emulated board: gain 32 on every bridge, OSR 4096
+/// (1 kSPS, faster than the tick so a conversion is always ready).
+pub const ADC_CONFIG: AdcConfig = AdcConfig::new(Gain::X32, Osr::R4096);
+
+/// The application configuration that matches [`Rig::emulated`]: its load-cell
+/// calibration and linkage geometry, [`TICK_RATE_HZ`], streaming from boot, the
+/// AP soft limit at [`SOFT_LIMIT_AP_N`] (other axes at the hard caps).
+pub fn app_config(board: &str, rig: &Rig) -> AppConfig {
+    let mut c = AppConfig::new(board);
+    c.calibration = rig.cell.calibration;
+    c.geometry = rig.linkage.geometry.cast();
+    c.tick_rate_hz = TICK_RATE_HZ;
+    c.stream_rate_hz = TICK_RATE_HZ;
+    c.stream_on_boot = true;
+    let mut l: Limits = c.soft_limits;
+    l.load_abs_max[0] = SOFT_LIMIT_AP_N;
+    c.soft_limits = l;
+    c.tare_samples = TARE_SAMPLES;
+    c
+}
+
+/// Script time starts when the firmware reports its tare done (so the tare
+/// always sees the rest phase, however late the host sends it), or at the
+/// latest [`ScriptClock::AUTO_START_US`] after boot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ScriptClock {
+    start_us: Option<u64>,
+}
+
+impl ScriptClock {
+    /// Start without a tare after this long (µs of device time).
+    pub const AUTO_START_US: u64 = 2_000_000;
+
+    /// A clock that has not started.
+    pub const fn new() -> Self {
+        Self { start_us: None }
+    }
+
+    /// Script time (s) at device time `now_us`; 0 until started.
+    pub fn script_s(&mut self, now_us: u64, tared: bool) -> f32 {
+        if self.start_us.is_none() && (tared || now_us >= Self::AUTO_START_US) {
+            self.start_us = Some(now_us);
+        }
+        match self.start_us {
+            Some(s) => (now_us.saturating_sub(s)) as f32 * 1e-6,
+            None => 0.0,
+        }
+    }
+
+    /// `true` once the script has run to its end.
+    pub fn finished(&self, now_us: u64) -> bool {
+        match self.start_us {
+            Some(s) => now_us.saturating_sub(s) as f32 * 1e-6 > SCRIPT_END_S,
+            None => false,
+        }
+    }
+}
