@@ -17,7 +17,7 @@
 #![no_std]
 #![no_main]
 
-use core::cell::RefCell;
+use core::cell::{Cell, RefCell};
 use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 
 use cortex_m::peripheral::syst::SystClkSource;
@@ -62,6 +62,30 @@ fn now_counts() -> u64 {
         if t1 == t2 {
             return t1 as u64 * (RELOAD as u64 + 1) + (RELOAD - cvr.min(RELOAD)) as u64;
         }
+    }
+}
+
+/// An SPI device that adds the SysTick counts spent inside its transactions to
+/// `acc`: the time of the simulated chips (what SPI bus time is on hardware), so
+/// that the firmware's own cost can be told apart.
+struct TimedSpi<'a, S> {
+    inner: S,
+    acc: &'a Cell<u64>,
+}
+
+impl<S: embedded_hal::spi::ErrorType> embedded_hal::spi::ErrorType for TimedSpi<'_, S> {
+    type Error = S::Error;
+}
+
+impl<S: embedded_hal::spi::SpiDevice<u8>> embedded_hal::spi::SpiDevice<u8> for TimedSpi<'_, S> {
+    fn transaction(
+        &mut self,
+        operations: &mut [embedded_hal::spi::Operation<'_, u8>],
+    ) -> Result<(), Self::Error> {
+        let t0 = now_counts();
+        let r = self.inner.transaction(operations);
+        self.acc.set(self.acc.get() + (now_counts() - t0));
+        r
     }
 }
 
@@ -142,8 +166,45 @@ impl ByteLink for CmsdkUart {
     }
 }
 
+extern "C" {
+    /// Top of the stack (cortex-m-rt's `link.x`): the end of RAM.
+    static _stack_start: u32;
+}
+
+/// Pattern painted below the stack at boot to measure its high-water mark.
+const PAINT: u32 = 0xA5C3_5A3C;
+/// Bytes painted below the boot stack pointer.
+const PAINT_BYTES: usize = 256 * 1024;
+
+/// Paint `PAINT_BYTES` below the current stack pointer (keeping 64 bytes of margin).
+#[inline(never)]
+fn paint_stack() {
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut p = sp - PAINT_BYTES;
+    while p < sp - 64 {
+        // SAFETY: free stack memory below the stack pointer, inside RAM.
+        unsafe { core::ptr::write_volatile(p as *mut u32, PAINT) };
+        p += 4;
+    }
+}
+
+/// Stack bytes used so far: from the top of RAM down to the lowest word that
+/// no longer holds the paint.
+fn stack_high_water() -> usize {
+    // Only the address of the linker symbol is taken.
+    let top = core::ptr::addr_of!(_stack_start) as usize;
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut p = top.min(sp) - PAINT_BYTES;
+    // SAFETY: painted RAM below the stack.
+    while p < sp && unsafe { core::ptr::read_volatile(p as *const u32) } == PAINT {
+        p += 4;
+    }
+    top - p
+}
+
 #[entry]
 fn main() -> ! {
+    paint_stack();
     let Some(mut cp) = cortex_m::Peripherals::take() else {
         fail("core peripherals taken twice")
     };
@@ -157,8 +218,12 @@ fn main() -> ! {
     let enc_models: [RefCell<As5047pModel>; 6] = [const { RefCell::new(As5047pModel::new()) }; 6];
     let mut rig = Rig::emulated(rig::ADC_CONFIG.gain[0].factor());
 
+    let chip_counts = Cell::new(0u64);
     let mut adc = Ads131m06::new(
-        SimSpi::new(&adc_model),
+        TimedSpi {
+            inner: SimSpi::new(&adc_model),
+            acc: &chip_counts,
+        },
         Drdy::new(&adc_model),
         SysDelay,
         rig::ADC_CONFIG,
@@ -166,7 +231,10 @@ fn main() -> ! {
     if adc.init().is_err() {
         fail("ADS131M06 init failed");
     }
-    let encoders = As5047pBank::new(core::array::from_fn(|i| SimSpi::new(&enc_models[i])));
+    let encoders = As5047pBank::new(core::array::from_fn(|i| TimedSpi {
+        inner: SimSpi::new(&enc_models[i]),
+        acc: &chip_counts,
+    }));
     let config = rig::app_config("mps2-an386", &rig);
     let mut app = App::new(
         adc,
@@ -183,6 +251,7 @@ fn main() -> ! {
     let mut ik_failures: u32 = 0;
     let mut ik_iterations: u64 = 0;
     let mut done = false;
+    chip_counts.set(0); // count from the first sample on (not the ADC init)
     loop {
         if TICK_PENDING.swap(false, Ordering::AcqRel) && !done {
             let t0 = now_counts();
@@ -211,15 +280,18 @@ fn main() -> ! {
     // Per-sample device time in SysTick counts → ns (= instructions under -icount shift=0).
     let per = |c: u64| c * 40 / samples.max(1);
     hprintln!(
-        "mps2-an386: samples {} dropped {} ik_failures {} ik_iterations {}",
+        "mps2-an386: samples {} dropped {} ik_failures {} ik_iterations {} stack_bytes {}",
         samples,
         app.dropped_total(),
         ik_failures,
-        ik_iterations
+        ik_iterations,
+        stack_high_water()
     );
+    let chips = chip_counts.get().min(app_counts);
     hprintln!(
-        "mps2-an386: ns per sample: firmware (drivers + chip SPI models + app) {} | simulation (knee + IK + chip feeding) {}",
-        per(app_counts),
+        "mps2-an386: device ns per sample (= instructions under -icount shift=0): firmware (drivers + app + UART) {} | simulated chips' SPI {} | virtual knee + IK + chip feeding {}",
+        per(app_counts - chips),
+        per(chips),
         per(sim_counts)
     );
     debug::exit(if ik_failures == 0 {
