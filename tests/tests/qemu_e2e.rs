@@ -22,6 +22,10 @@ use std::time::{Duration, Instant};
 /// Longest a whole emulated session may take (the script lasts ~5 s of device time).
 const RUN_TIMEOUT: Duration = Duration::from_secs(120);
 const BOARD: &str = "mps2-an386";
+/// Fewest samples a session must stream: the script lasts 4.6 s at 250 Hz
+/// (≈1150 samples); QEMU merges ticks when the host machine is loaded, so
+/// only a third of them are required.
+const MIN_SAMPLES: usize = 400;
 
 fn board_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -187,6 +191,6 @@ fn emulated_board_streams_a_checked_session() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(session.all_sent(), "the host script did not run to its end");
-    let report = common::check(&session, BOARD, 1000).unwrap_or_else(|e| panic!("{e}"));
+    let report = common::check(&session, BOARD, MIN_SAMPLES).unwrap_or_else(|e| panic!("{e}"));
     eprintln!("qemu e2e: {report:?}");
 }

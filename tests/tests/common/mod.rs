@@ -8,9 +8,10 @@
 #![allow(dead_code, clippy::needless_range_loop)]
 
 use laxity_firmware::chips::rig::{
-    FLEXION_DEG, SCRIPT_MIN_AP_N, SCRIPT_PEAK_AP_N, SOFT_LIMIT_AP_N, TARE_SAMPLES,
+    Linkage, FLEXION_DEG, SCRIPT_MIN_AP_N, SCRIPT_PEAK_AP_N, SOFT_LIMIT_AP_N, TARE_SAMPLES,
 };
 use laxity_shared::framing::{encode, DecodeStats, Decoder, SeqTracker, MAX_FRAME_LEN};
+use laxity_shared::kinematics::{angles_from_counts, forward, jcs_from_pose, Geometry};
 use laxity_shared::protocol::{
     check_hello, text_str, Command, DeviceMsg, Event, Hello, HostMsg, NakReason, Sample, Status,
     TimedEvent,
@@ -24,13 +25,33 @@ pub const ID_START_TEST: u16 = 2;
 /// Id of the StopTest command.
 pub const ID_STOP_TEST: u16 = 3;
 
-/// Tolerance on `X − (X0 + C F)` for translations (mm): the linkage reads
-/// 14-bit encoders (±0.5 count = ±1.9e-4 rad per joint) through lever arms of
-/// up to ~330 mm, i.e. up to ~0.06 mm per joint and ~0.4 mm if all six add up,
-/// plus f32 forward kinematics (~1e-4 mm).
-pub const TOL_TRANSLATION_MM: f64 = 0.4;
-/// Tolerance for rotations (rad): six joints × 1.9e-4 rad of quantisation.
-pub const TOL_ROTATION_RAD: f64 = 1.2e-3;
+/// Worst-case error of the joint coordinates from encoder quantisation at the
+/// configuration given by `counts`, per axis (mm, rad): every joint off by half
+/// a count (π/16384 rad) in the worst direction, `Σ_i |∂X_k/∂q_i| · π/16384`,
+/// with the Jacobian of the joint coordinates taken numerically (f64) on the
+/// emulated linkage's geometry; plus 5 % for second-order terms and
+/// 2e-3 mm / 2e-5 rad for the device's f32 forward kinematics and the f32
+/// wire values. This is the tolerance of the `X = X0 + C F` check.
+pub fn quantisation_bound(geometry: &Geometry<f64>, counts: &[u16; DOF]) -> [f64; DOF] {
+    let q0: [f64; DOF] = angles_from_counts(geometry, counts, 1 << 14);
+    let x0 = jcs_from_pose(&forward(geometry, &q0));
+    let h = 1e-6;
+    let half_count = core::f64::consts::PI / 16384.0;
+    let mut b = [0.0; DOF];
+    for i in 0..DOF {
+        let mut q = q0;
+        q[i] += h;
+        let x = jcs_from_pose(&forward(geometry, &q));
+        for k in 0..DOF {
+            b[k] += ((x[k] - x0[k]) / h).abs() * half_count;
+        }
+    }
+    for (k, v) in b.iter_mut().enumerate() {
+        *v = *v * 1.05 + if k < 3 { 2e-3 } else { 2e-5 };
+    }
+    b
+}
+
 /// Tolerance on decoded loads against the script (N): ADC quantisation through
 /// the calibration (≈6e-5 N/count) and f32 arithmetic, with margin.
 pub const TOL_LOAD_N: f64 = 0.05;
@@ -175,6 +196,10 @@ pub struct Report {
     pub samples: usize,
     /// Largest |X − (X0 + C F)| per axis (mm, rad) over tared samples.
     pub max_error: [f64; DOF],
+    /// Largest error as a fraction of its sample's [`quantisation_bound`].
+    pub max_fraction_of_bound: [f64; DOF],
+    /// Smallest per-sample tolerance seen (mm, rad).
+    pub min_bound: [f64; DOF],
     /// Range of AP translation seen (mm).
     pub ap_range_mm: f64,
 }
@@ -319,9 +344,13 @@ pub fn check(s: &Session, board: &str, min_samples: usize) -> Result<Report, Str
             "AP force spans [{min_fx}, {max_fx}] N, script [{SCRIPT_MIN_AP_N}, {SCRIPT_PEAK_AP_N}]"
         ));
     }
+    let geometry = Linkage::emulated().geometry;
     let mut max_error = [0.0f64; DOF];
+    let mut max_ratio = [0.0f64; DOF];
+    let mut min_bound = [f64::MAX; DOF];
     let (mut ap_min, mut ap_max) = (f64::MAX, f64::MIN);
     for x in &tared {
+        let bound = quantisation_bound(&geometry, &x.encoder_counts);
         for i in 0..DOF {
             let mut want = x0[i];
             for j in 0..DOF {
@@ -332,23 +361,19 @@ pub fn check(s: &Session, board: &str, min_samples: usize) -> Result<Report, Str
                 return Err(format!("sample {} displacement not finite", x.seq));
             }
             max_error[i] = max_error[i].max(e);
+            max_ratio[i] = max_ratio[i].max(e / bound[i]);
+            min_bound[i] = min_bound[i].min(bound[i]);
+            if e > bound[i] {
+                return Err(format!(
+                    "sample {}: X = X0 + C F off on {} by {e:.5} > {:.5} (quantisation bound)",
+                    x.seq,
+                    Axis::ALL[i],
+                    bound[i]
+                ));
+            }
         }
         ap_min = ap_min.min(x.displacement[0] as f64);
         ap_max = ap_max.max(x.displacement[0] as f64);
-    }
-    for i in 0..DOF {
-        let tol = if i < 3 {
-            TOL_TRANSLATION_MM
-        } else {
-            TOL_ROTATION_RAD
-        };
-        if max_error[i] > tol {
-            return Err(format!(
-                "X = X0 + C F off on {}: {:.4} > {tol} (all: {max_error:?})",
-                Axis::ALL[i],
-                max_error[i]
-            ));
-        }
     }
     // The check must not be vacuous: the AP drawer moved by C11 · 180 N ≈ 5 mm.
     if ap_max - ap_min < 3.0 {
@@ -357,6 +382,8 @@ pub fn check(s: &Session, board: &str, min_samples: usize) -> Result<Report, Str
     Ok(Report {
         samples: s.samples.len(),
         max_error,
+        max_fraction_of_bound: max_ratio,
+        min_bound,
         ap_range_mm: ap_max - ap_min,
     })
 }
