@@ -22,8 +22,8 @@ use std::time::{Duration, Instant};
 /// Longest a whole emulated session may take (the script lasts ~5 s of device time).
 const RUN_TIMEOUT: Duration = Duration::from_secs(120);
 const BOARD: &str = "mps2-an386";
-/// Fewest samples a session must stream: the script lasts 4.6 s at 250 Hz
-/// (≈1150 samples); QEMU merges ticks when the host machine is loaded, so
+/// Fewest samples a session must stream: the script lasts 4.8 s at 250 Hz
+/// (≈1200 samples); QEMU merges ticks when the host machine is loaded, so
 /// only a third of them are required.
 const MIN_SAMPLES: usize = 400;
 

@@ -86,17 +86,20 @@ pub const SCRIPT_MIN_AP_N: f32 = -60.0;
 
 /// The examiner's load profile: rest (for the tare), a Lachman-like anterior-
 /// posterior force ramp with a small internal-rotation moment, then an anterior
-/// push that exceeds the soft limit, then rest. Piecewise linear between keyframes.
-pub const SCRIPT: [Keyframe; 9] = [
+/// push that exceeds the soft limit, then rest. Piecewise linear between
+/// keyframes; the extremes are held for a while so that samples at any phase
+/// of the tick see them exactly.
+pub const SCRIPT: [Keyframe; 10] = [
     kf(0.0, 0.0, 0.0),
     kf(0.4, 0.0, 0.0),
     kf(1.2, 60.0, 400.0),
     kf(2.0, SCRIPT_MIN_AP_N, -400.0),
-    kf(2.6, 0.0, 0.0),
-    kf(3.2, SCRIPT_PEAK_AP_N, 0.0),
-    kf(3.5, SCRIPT_PEAK_AP_N, 0.0),
-    kf(4.1, 0.0, 0.0),
-    kf(4.6, 0.0, 0.0),
+    kf(2.2, SCRIPT_MIN_AP_N, -400.0),
+    kf(2.8, 0.0, 0.0),
+    kf(3.4, SCRIPT_PEAK_AP_N, 0.0),
+    kf(3.7, SCRIPT_PEAK_AP_N, 0.0),
+    kf(4.3, 0.0, 0.0),
+    kf(4.8, 0.0, 0.0),
 ];
 
 /// Duration of [`SCRIPT`] (s).
@@ -284,6 +287,45 @@ impl Linkage {
     }
 }
 
+/// Script time (s) at which the rig corrupts the CRC of one ADC frame.
+pub const FAULT_ADC_CRC_AT_S: f32 = 3.0;
+/// Script time (s) at which the rig corrupts the parity of one encoder answer.
+pub const FAULT_ENCODER_PARITY_AT_S: f32 = 3.1;
+/// The encoder (joint index) whose answer is corrupted.
+pub const FAULT_ENCODER_JOINT: usize = 4;
+
+/// The sensor faults the script injects, once each: one ADC frame with a bad
+/// CRC at [`FAULT_ADC_CRC_AT_S`], one answer of encoder [`FAULT_ENCODER_JOINT`]
+/// with bad parity at [`FAULT_ENCODER_PARITY_AT_S`]. The firmware must flag
+/// exactly those samples and raise one event for each, never stream them as data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FaultScript {
+    adc_done: bool,
+    encoder_done: bool,
+}
+
+impl FaultScript {
+    /// Arm the faults whose time has come.
+    pub fn inject(
+        &mut self,
+        t_s: f32,
+        adc: &RefCell<Ads131m06Model>,
+        encoders: &[RefCell<As5047pModel>; DOF],
+    ) {
+        if !self.adc_done && t_s >= FAULT_ADC_CRC_AT_S {
+            self.adc_done = true;
+            adc.borrow_mut().faults.bad_crc_frames += 1;
+        }
+        if !self.encoder_done && t_s >= FAULT_ENCODER_PARITY_AT_S {
+            self.encoder_done = true;
+            encoders[FAULT_ENCODER_JOINT]
+                .borrow_mut()
+                .faults
+                .bad_parity_frames += 1;
+        }
+    }
+}
+
 /// What one [`Rig::step`] applied.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigState {
@@ -304,6 +346,8 @@ pub struct Rig {
     pub cell: LoadCell,
     /// The linkage.
     pub linkage: Linkage,
+    /// The scripted sensor faults.
+    pub faults: FaultScript,
 }
 
 impl Rig {
@@ -314,18 +358,21 @@ impl Rig {
             knee: VirtualKnee::intact_30(),
             cell: LoadCell::emulated(gain),
             linkage: Linkage::emulated(),
+            faults: FaultScript::default(),
         }
     }
 
-    /// Apply the load of `t_s` (script time, s) and deliver one conversion and
-    /// six angles to the chip models. If the inverse kinematics fails, the
-    /// encoders keep their previous angles and the state says so.
+    /// Apply the load of `t_s` (script time, s), deliver one conversion and six
+    /// angles to the chip models and arm the scripted faults ([`FaultScript`]).
+    /// If the inverse kinematics fails, the encoders keep their previous angles
+    /// and the state says so.
     pub fn step(
         &mut self,
         t_s: f32,
         adc: &RefCell<Ads131m06Model>,
         encoders: &[RefCell<As5047pModel>; DOF],
     ) -> RigState {
+        self.faults.inject(t_s, adc, encoders);
         self.apply(script_load(t_s), adc, encoders)
     }
 

@@ -8,13 +8,14 @@
 #![allow(dead_code, clippy::needless_range_loop)]
 
 use laxity_firmware::chips::rig::{
-    Linkage, FLEXION_DEG, SCRIPT_MIN_AP_N, SCRIPT_PEAK_AP_N, SOFT_LIMIT_AP_N, TARE_SAMPLES,
+    Linkage, FAULT_ENCODER_JOINT, FLEXION_DEG, SCRIPT_MIN_AP_N, SCRIPT_PEAK_AP_N, SOFT_LIMIT_AP_N,
+    TARE_SAMPLES,
 };
 use laxity_shared::framing::{encode, DecodeStats, Decoder, SeqTracker, MAX_FRAME_LEN};
 use laxity_shared::kinematics::{angles_from_counts, forward, jcs_from_pose, Geometry};
 use laxity_shared::protocol::{
-    check_hello, text_str, Command, DeviceMsg, Event, Hello, HostMsg, NakReason, Sample, Status,
-    TimedEvent,
+    check_hello, text_str, Command, DeviceMsg, Event, FaultKind, Hello, HostMsg, NakReason, Sample,
+    Sensor, Status, TimedEvent,
 };
 use laxity_shared::units::{Axis, TestKind, DOF};
 
@@ -238,13 +239,60 @@ pub fn check(s: &Session, board: &str, min_samples: usize) -> Result<Report, Str
             return Err(format!("command {id} not acknowledged (acks {:?})", s.acks));
         }
     }
-    for x in &s.samples {
-        if x.status.is_fault() {
+    // The two scripted sensor faults: each flags exactly one sample, whose
+    // values are NaN (never silent data), and raises one event in that sample.
+    for (bit, sensor, kind) in [
+        (Status::ADC_CRC, Sensor::Adc, FaultKind::Crc),
+        (
+            Status::ENCODER_PARITY,
+            Sensor::Encoder(FAULT_ENCODER_JOINT as u8),
+            FaultKind::Parity,
+        ),
+    ] {
+        let flagged: Vec<&Sample> = s.samples.iter().filter(|x| x.status.has(bit)).collect();
+        let [one] = flagged[..] else {
             return Err(format!(
-                "sample {} has fault status {:#x}",
-                x.seq, x.status.0
+                "{} samples flagged {bit:#x}, want 1",
+                flagged.len()
+            ));
+        };
+        let values = if sensor == Sensor::Adc {
+            &one.load
+        } else {
+            &one.displacement
+        };
+        if !values.iter().all(|v| v.is_nan()) {
+            return Err(format!(
+                "faulted sample {} carries values {values:?}",
+                one.seq
             ));
         }
+        let ev: Vec<&TimedEvent> = s
+            .events
+            .iter()
+            .filter(|e| e.event == Event::SensorFault { sensor, kind })
+            .collect();
+        if ev.len() != 1 || ev[0].seq != one.seq {
+            return Err(format!(
+                "SensorFault({sensor:?}, {kind:?}) events {ev:?}, faulted sample {}",
+                one.seq
+            ));
+        }
+    }
+    let other = Status::FAULT_MASK & !(Status::ADC_CRC | Status::ENCODER_PARITY);
+    if let Some(x) = s.samples.iter().find(|x| x.status.0 & other != 0) {
+        return Err(format!(
+            "sample {} has fault status {:#x}",
+            x.seq, x.status.0
+        ));
+    }
+    let n_fault_events = s
+        .events
+        .iter()
+        .filter(|e| matches!(e.event, Event::SensorFault { .. }))
+        .count();
+    if n_fault_events != 2 {
+        return Err(format!("{n_fault_events} SensorFault events, want 2"));
     }
 
     // Tare: the event, then NOT_TARED clears.
@@ -330,7 +378,11 @@ pub fn check(s: &Session, board: &str, min_samples: usize) -> Result<Report, Str
     let c = reference_compliance();
     let mut x0 = [0.0; DOF];
     x0[5] = -(FLEXION_DEG as f64).to_radians();
-    let tared: Vec<&Sample> = s.samples.iter().filter(|x| x.seq > tare_seq).collect();
+    let tared: Vec<&Sample> = s
+        .samples
+        .iter()
+        .filter(|x| x.seq > tare_seq && !x.status.is_fault())
+        .collect();
     if tared.len() < min_samples / 2 {
         return Err(format!("only {} samples after the tare", tared.len()));
     }
