@@ -6,6 +6,8 @@
 //! * [`labelled`]: the labelled-test state machine.
 //! * [`txq`]: the bounded transmit queue and its drop policy.
 //! * [`traits`]: the hardware traits the application is written against.
+//! * [`drivers`]: ADS131M06 and AS5047P drivers (datasheet-based).
+//! * [`chips`]: software models of those chips (host tests, emulated board).
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
 
@@ -13,6 +15,8 @@
 mod fmt;
 
 pub mod app;
+pub mod chips;
+pub mod drivers;
 pub mod labelled;
 pub mod safety;
 pub mod traits;
