@@ -94,7 +94,7 @@ impl AppConfig {
             }),
             device_serial: text("0"),
             calibration: Self::nominal_calibration(),
-            geometry: Geometry::<f64>::nominal().cast(),
+            geometry: Geometry::<f32>::nominal(),
             tick_rate_hz: DEFAULT_RATE_HZ,
             stream_rate_hz: DEFAULT_RATE_HZ,
             stream_on_boot: false,

@@ -160,7 +160,7 @@ fn hello_is_first_and_matches_the_protocol() {
     assert_eq!(text_str(&h.board), "test-board");
     assert_eq!(h.sample_rate_hz, 1000);
     assert_eq!(h.calibration_id, 0);
-    assert_eq!(h.geometry_id, Geometry::nominal().id);
+    assert_eq!(h.geometry_id, Geometry::<f64>::nominal().id);
     // GetInfo: Ack then Hello again.
     let out = command(&mut a, 7, Command::GetInfo);
     assert_eq!(out.len(), 2);
@@ -704,7 +704,7 @@ fn displacement_follows_the_linkage() {
     // chain must return the pose within the 14-bit quantisation: 2π/16384 rad
     // = 0.022° per joint, i.e. up to ~0.15 mm at the 300 mm reach summed over
     // six joints; tolerance 0.5 mm and 0.005 rad.
-    let g = Geometry::nominal();
+    let g = Geometry::<f64>::nominal();
     let x = [5.0, 0.0, 0.0, 0.0, 3f64.to_radians(), -30f64.to_radians()];
     let (q, _) = inverse(&g, &pose_from_jcs(&x), &[0.0; 6], &IkOptions::default()).unwrap();
     let counts = counts_from_angles(&g, &q, 16384);

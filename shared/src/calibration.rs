@@ -80,7 +80,7 @@ impl<T: Real> LoadCalibration<T> {
         let mut matrix = [[T::ZERO; DOF]; DOF];
         for (dst, src) in matrix.iter_mut().zip(cal.matrix.iter()) {
             for (d, s) in dst.iter_mut().zip(src.iter()) {
-                *d = T::of(*s as f64);
+                *d = T::from_f32(*s);
             }
         }
         if !is_nonsingular(&matrix) {
@@ -89,7 +89,7 @@ impl<T: Real> LoadCalibration<T> {
         let mut rotation = [[T::ZERO; 3]; 3];
         for (dst, src) in rotation.iter_mut().zip(cal.sensor_to_joint_rot.iter()) {
             for (d, s) in dst.iter_mut().zip(src.iter()) {
-                *d = T::of(*s as f64);
+                *d = T::from_f32(*s);
             }
         }
         if !is_rotation(&rotation) {
@@ -99,7 +99,7 @@ impl<T: Real> LoadCalibration<T> {
         Ok(Self {
             id: cal.id,
             matrix,
-            joint_origin_mm: [T::of(o[0] as f64), T::of(o[1] as f64), T::of(o[2] as f64)],
+            joint_origin_mm: o.map(T::from_f32),
             rotation,
             tare_counts: [T::ZERO; DOF],
         })
@@ -110,7 +110,7 @@ impl<T: Real> LoadCalibration<T> {
         let mut c = [T::ZERO; DOF];
         for i in 0..DOF {
             // 24-bit counts are exact in f32 (|c| < 2^24).
-            c[i] = T::of(counts[i] as f64) - self.tare_counts[i];
+            c[i] = T::from_i32(counts[i]) - self.tare_counts[i];
         }
         let mut out = [T::ZERO; DOF];
         for (o, row) in out.iter_mut().zip(self.matrix.iter()) {
@@ -142,32 +142,35 @@ impl<T: Real> LoadCalibration<T> {
 }
 
 /// Whether a 6x6 matrix is finite and non-singular by the Hadamard ratio
-/// `|det M| / Π‖row_i‖ > SINGULAR_RATIO`.
+/// `|det M| / Π‖row_i‖ > SINGULAR_RATIO`, computed as the determinant of the
+/// row-normalised matrix so that tiny entries (N/count) never underflow, in the
+/// working precision (no f64 on the device).
 pub fn is_nonsingular<T: Real>(m: &[[T; DOF]; DOF]) -> bool {
-    let mut prod = 1.0f64;
-    for row in m.iter() {
-        let mut s = 0.0f64;
+    let mut a = *m;
+    for row in a.iter_mut() {
+        let mut big = T::ZERO;
         for &x in row.iter() {
             if !x.is_finite() {
                 return false;
             }
-            s += x.f64() * x.f64();
+            big = big.max_of(x.abs());
         }
-        if s == 0.0 {
+        if big == T::ZERO {
             return false;
         }
-        prod *= libm::sqrt(s);
-    }
-    // Determinant in f64 whatever T is: the entries are tiny (N/count) and their
-    // product underflows f32.
-    let mut a = [[0.0f64; DOF]; DOF];
-    for (dst, src) in a.iter_mut().zip(m.iter()) {
-        for (d, s) in dst.iter_mut().zip(src.iter()) {
-            *d = s.f64();
+        // Scale by the largest entry first so the squares cannot underflow.
+        let mut s = T::ZERO;
+        for x in row.iter_mut() {
+            *x = *x / big;
+            s += *x * *x;
+        }
+        let n = s.sqrt();
+        for x in row.iter_mut() {
+            *x = *x / n;
         }
     }
     let d = det(a);
-    d.is_finite() && prod.is_finite() && prod > 0.0 && libm::fabs(d) / prod > SINGULAR_RATIO
+    d.is_finite() && d.abs() > T::of(SINGULAR_RATIO)
 }
 
 /// Whether `r` is a proper rotation: `‖Rᵀ R − I‖_max < 1e-3` and `det R > 0`.
@@ -175,8 +178,8 @@ pub fn is_rotation<T: Real>(r: &M3<T>) -> bool {
     let rtr = mat_mul(&transpose(r), r);
     for (i, row) in rtr.iter().enumerate() {
         for (j, &x) in row.iter().enumerate() {
-            let want = if i == j { 1.0 } else { 0.0 };
-            if !x.is_finite() || libm::fabs(x.f64() - want) > 1e-3 {
+            let want = if i == j { T::ONE } else { T::ZERO };
+            if !x.is_finite() || (x - want).abs() > T::of(1e-3) {
                 return false;
             }
         }
@@ -223,9 +226,13 @@ impl TareAccumulator {
         if self.n == 0 {
             return None;
         }
+        // Integer quotient plus fractional remainder: exact to the precision
+        // of T without 64-bit floats (|quotient| < 2^23 for 24-bit counts).
+        let n = self.n as i64;
         let mut out = [T::ZERO; DOF];
         for (o, &s) in out.iter_mut().zip(self.sum.iter()) {
-            *o = T::of(s as f64 / self.n as f64);
+            let (q, r) = (s.div_euclid(n), s.rem_euclid(n));
+            *o = T::from_i32(q as i32) + T::from_i32(r as i32) / T::from_i32(n as i32);
         }
         Some(out)
     }

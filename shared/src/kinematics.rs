@@ -192,77 +192,84 @@ pub struct Geometry<T: Real> {
     pub singular_below: T,
 }
 
-impl Geometry<f64> {
-    /// The nominal geometry of the reference linkage (design values, mm, rad):
-    /// a six-revolute arm of UR-like architecture scaled to the knee, mounted
-    /// lateral to the joint. The tool transform is chosen so that the tibia
-    /// frame coincides with the femur frame (full extension) when every encoder
-    /// reads its zero count, and the neutral configuration is far from the
-    /// arm's shoulder, elbow and wrist singularities.
-    pub fn nominal() -> Self {
-        use core::f64::consts::FRAC_PI_2;
-        let links = [
-            DhLink {
-                a: 0.0,
-                alpha: FRAC_PI_2,
-                d: 0.0,
-                theta0: 0.3,
-            },
-            DhLink {
-                a: -170.0,
-                alpha: 0.0,
-                d: 0.0,
-                theta0: -1.2,
-            },
-            DhLink {
-                a: -160.0,
-                alpha: 0.0,
-                d: 0.0,
-                theta0: 1.6,
-            },
-            DhLink {
-                a: 0.0,
-                alpha: FRAC_PI_2,
-                d: 45.0,
-                theta0: -1.9,
-            },
-            DhLink {
-                a: 0.0,
-                alpha: -FRAC_PI_2,
-                d: 40.0,
-                theta0: -1.5,
-            },
-            DhLink {
-                a: 0.0,
-                alpha: 0.0,
-                d: 35.0,
-                theta0: 0.4,
-            },
-        ];
-        // Joint 1 is coaxial with the femoral flexion axis (femur z through the
-        // origin, base 120 mm lateral along z): pure flexion turns joint 1 only,
-        // and the other five joints take up the laxity motions.
-        let base = Pose {
-            rot: crate::real::identity3(),
-            pos: [0.0, 0.0, 120.0],
-        };
-        let mut g = Geometry {
-            id: 1,
-            base,
-            links,
-            tool: Pose::identity(),
-            zero_counts: [0; DOF],
-            reversed: [false; DOF],
-            char_length_mm: 300.0,
-            singular_below: 0.005,
-        };
-        let at_zero = forward(&g, &[0.0; DOF]);
-        g.tool = at_zero.inverse();
-        g
-    }
-}
+/// Tool transform of the nominal geometry: the inverse of `base · Π links(0)`
+/// computed once in f64 ([`Geometry::closing_tool`]) and written out with
+/// round-trip precision, so that the device builds the nominal geometry without
+/// f64 trigonometry (test `nominal_tool_closes_the_chain` recomputes it).
+const NOMINAL_TOOL: ([[f64; 3]; 3], [f64; 3]) = (
+    [
+        [
+            0.10398624968975556,
+            0.9938736483746331,
+            -0.03744370363566865,
+        ],
+        [
+            0.9906501430270909,
+            -0.10015916929506952,
+            0.09263063708366556,
+        ],
+        [
+            0.08831281897812994,
+            -0.04672592291884233,
+            -0.9949962483002225,
+        ],
+    ],
+    [147.14994324087812, 190.9266586465217, 191.61999110600235],
+);
 
 impl<T: Real> Geometry<T> {
+    /// The nominal geometry of the reference linkage (design values, mm, rad):
+    /// a six-revolute arm of UR-like architecture scaled to the knee, mounted
+    /// lateral to the joint. Joint 1 is coaxial with the femoral flexion axis
+    /// (femur `z` through the origin, base 120 mm along `z`), so pure flexion
+    /// turns joint 1 only and the other five joints take up the laxity motions.
+    /// The tool transform makes the tibia frame coincide with the femur frame
+    /// (full extension) when every encoder reads its zero count, and the neutral
+    /// configuration is far from the arm's shoulder, elbow and wrist singularities.
+    pub fn nominal() -> Self {
+        const H: f64 = core::f64::consts::FRAC_PI_2;
+        let l = |a: f64, alpha: f64, d: f64, theta0: f64| DhLink {
+            a: T::of(a),
+            alpha: T::of(alpha),
+            d: T::of(d),
+            theta0: T::of(theta0),
+        };
+        let m = |r: [[f64; 3]; 3]| r.map(|row| row.map(T::of));
+        Geometry {
+            id: 1,
+            base: Pose {
+                rot: crate::real::identity3(),
+                pos: [T::ZERO, T::ZERO, T::of(120.0)],
+            },
+            links: [
+                l(0.0, H, 0.0, 0.3),
+                l(-170.0, 0.0, 0.0, -1.2),
+                l(-160.0, 0.0, 0.0, 1.6),
+                l(0.0, H, 45.0, -1.9),
+                l(0.0, -H, 40.0, -1.5),
+                l(0.0, 0.0, 35.0, 0.4),
+            ],
+            tool: Pose {
+                rot: m(NOMINAL_TOOL.0),
+                pos: NOMINAL_TOOL.1.map(T::of),
+            },
+            zero_counts: [0; DOF],
+            reversed: [false; DOF],
+            char_length_mm: T::of(300.0),
+            singular_below: T::of(0.005),
+        }
+    }
+
+    /// The tool transform that makes the tibia frame coincide with the femur
+    /// frame at zero joint angles: `(base · Π links(0))⁻¹` (with the tool left out).
+    pub fn closing_tool(&self) -> Pose<T> {
+        let mut t = self.base;
+        for link in self.links.iter() {
+            t = t.compose(&link.transform(T::ZERO));
+        }
+        t.inverse()
+    }
+
     /// Convert precision.
     pub fn cast<U: Real>(&self) -> Geometry<U> {
         let l = |k: &DhLink<T>| DhLink {
@@ -301,7 +308,8 @@ pub fn counts_to_angle<T: Real>(count: u16, zero: u16, counts_per_rev: u32, reve
     if d >= cpr - cpr / 2 {
         d -= cpr;
     }
-    let a = T::of(d as f64) * (T::of(2.0) * T::PI / T::of(cpr as f64));
+    // |d| ≤ cpr/2 fits i32 for any u32 resolution up to 2^32.
+    let a = T::from_i32(d as i32) * (T::of(2.0) * T::PI / T::from_i32(cpr as i32));
     if reversed {
         -a
     } else {

@@ -34,6 +34,10 @@ pub trait Real:
     fn of(x: f64) -> Self;
     /// Conversion to `f64` (exact).
     fn f64(self) -> f64;
+    /// Conversion from `f32` (exact).
+    fn from_f32(x: f32) -> Self;
+    /// Conversion from `i32` (exact below 2^24 for `f32`).
+    fn from_i32(x: i32) -> Self;
     /// Square root.
     fn sqrt(self) -> Self;
     /// Sine (rad).
@@ -89,6 +93,14 @@ impl Real for f32 {
         self as f64
     }
     #[inline]
+    fn from_f32(x: f32) -> Self {
+        x
+    }
+    #[inline]
+    fn from_i32(x: i32) -> Self {
+        x as f32
+    }
+    #[inline]
     fn sqrt(self) -> Self {
         libm::sqrtf(self)
     }
@@ -138,6 +150,14 @@ impl Real for f64 {
     #[inline]
     fn f64(self) -> f64 {
         self
+    }
+    #[inline]
+    fn from_f32(x: f32) -> Self {
+        x as f64
+    }
+    #[inline]
+    fn from_i32(x: i32) -> Self {
+        x as f64
     }
     #[inline]
     fn sqrt(self) -> Self {

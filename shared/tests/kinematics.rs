@@ -68,7 +68,7 @@ proptest! {
     /// (rotation-matrix entries) for arbitrary joint angles and geometries.
     #[test]
     fn fk_f64_matches_reference(q in prop::array::uniform6(-PI..PI), d in prop::array::uniform18(-1.0f64..1.0)) {
-        let g = perturbed(&Geometry::nominal(), &d);
+        let g = perturbed(&Geometry::<f64>::nominal(), &d);
         let (dp, dr) = pose_diff(&forward(&g, &q), &reference_fk(&g, &q));
         prop_assert!(dp < 1e-9 && dr < 1e-12, "dp {dp} dr {dr}");
     }
@@ -79,7 +79,7 @@ proptest! {
     /// operations, so errors of ~1e-4 mm are expected; the tolerance is 20x that.
     #[test]
     fn fk_f32_matches_reference(q in prop::array::uniform6(-PI..PI)) {
-        let g = Geometry::nominal();
+        let g = Geometry::<f64>::nominal();
         let g32: Geometry<f32> = g.cast();
         let q32 = q.map(|x| x as f32);
         let q_used = q32.map(|x| x as f64);
@@ -146,7 +146,7 @@ proptest! {
     /// 1e-9 mm and 1e-12 rad, and no solution is singular.
     #[test]
     fn ik_round_trip(t in prop::array::uniform3(-10.0f64..10.0), rx in -0.35f64..0.35, ry in -0.35f64..0.35, flex_deg in 0.0f64..120.0) {
-        let g = Geometry::nominal();
+        let g = Geometry::<f64>::nominal();
         let target = pose_from_jcs(&[t[0], t[1], t[2], rx, ry, -flex_deg.to_radians()]);
         let (q, _) = inverse(&g, &target, &[0.0; 6], &IkOptions::default()).expect("IK converges");
         let (dp, dr) = pose_diff(&forward(&g, &q), &iso_of(&target));
@@ -158,7 +158,7 @@ proptest! {
 
 #[test]
 fn nominal_geometry_is_identity_at_zero_counts() {
-    let g = Geometry::nominal();
+    let g = Geometry::<f64>::nominal();
     let s = linkage_state(&g.cast::<f32>(), &[0; 6], 16384);
     assert!(!s.singular);
     assert!(s.jcs.iter().all(|v| v.abs() < 1e-4), "{:?}", s.jcs);
@@ -260,7 +260,7 @@ fn encoder_wrap_hand_values() {
 fn pure_flexion_turns_joint_one_only() {
     // The nominal linkage has joint 1 on the flexion axis: a pure-flexion pose
     // is reached by joint 1 alone, and its JCS has one non-zero coordinate.
-    let g = Geometry::nominal();
+    let g = Geometry::<f64>::nominal();
     let x = jcs_from_pose(&forward(&g, &[-0.8, 0.0, 0.0, 0.0, 0.0, 0.0]));
     assert!((x[5] + 0.8).abs() < 1e-12);
     assert!(x[..5].iter().all(|v| v.abs() < 1e-12), "{x:?}");
@@ -268,7 +268,7 @@ fn pure_flexion_turns_joint_one_only() {
 
 #[test]
 fn singular_configurations_are_flagged() {
-    let g = Geometry::nominal();
+    let g = Geometry::<f64>::nominal();
     let ratio = |q: [f64; 6]| {
         let (_, j) = forward_with_jacobian(&g, &q);
         singularity_ratio(&j, g.char_length_mm)
@@ -292,20 +292,20 @@ fn singular_configurations_are_flagged() {
 fn jcs_gimbal_lock_is_flagged() {
     // Append Rx(89.5°) to the tool: at zero counts the tibia is at AA = 89.5°,
     // the linkage itself is regular but the JCS is at gimbal lock.
-    let mut g = Geometry::nominal();
+    let mut g = Geometry::<f64>::nominal();
     g.tool = g.tool.compose(&Pose::from_rot(rot_x(89.5f64.to_radians())));
     let s = linkage_state(&g, &[0; 6], 16384);
     assert!(s.singularity > g.singular_below);
     assert!(s.singular);
     // At AA = 80° it is not flagged.
-    let mut g = Geometry::nominal();
+    let mut g = Geometry::<f64>::nominal();
     g.tool = g.tool.compose(&Pose::from_rot(rot_x(80f64.to_radians())));
     assert!(!linkage_state(&g, &[0; 6], 16384).singular);
 }
 
 #[test]
 fn ik_refuses_non_finite_and_unreachable_targets() {
-    let g = Geometry::nominal();
+    let g = Geometry::<f64>::nominal();
     let mut t = Pose::identity();
     t.pos[0] = f64::NAN;
     assert_eq!(
@@ -323,7 +323,7 @@ fn ik_refuses_non_finite_and_unreachable_targets() {
 fn ik_tracks_from_previous_solution_with_counts() {
     // Simulator use: a pose sequence, each solved from the previous angles, then
     // quantised to 14-bit counts and read back by the device path.
-    let g = Geometry::nominal();
+    let g = Geometry::<f64>::nominal();
     let g32: Geometry<f32> = g.cast();
     let mut seed = [0.0; 6];
     for k in 0..=30 {
@@ -343,4 +343,15 @@ fn ik_tracks_from_previous_solution_with_counts() {
             );
         }
     }
+}
+
+#[test]
+fn nominal_tool_closes_the_chain() {
+    // The written-out tool constants equal the recomputed closing transform.
+    let g = Geometry::<f64>::nominal();
+    let t = g.closing_tool();
+    let (dp, dr) = pose_diff(&t, &iso_of(&g.tool));
+    assert!(dp < 1e-12 && dr < 1e-15, "dp {dp} dr {dr}");
+    // And the f32 nominal (built on the device without f64 maths) is the cast.
+    assert_eq!(Geometry::<f32>::nominal(), g.cast::<f32>());
 }
