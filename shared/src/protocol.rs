@@ -71,7 +71,9 @@ pub struct Hello {
 }
 
 /// Per-sample status bits. A sample with any fault bit set must not be used as
-/// data: the values it carries are the last good ones or zero, and say so.
+/// data: the firmware sends NaN for the affected calibrated values (`load` on an
+/// ADC fault, `displacement` on an encoder fault) and zero raw counts, so they
+/// cannot pass for measurements (see `laxity_firmware::app`).
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize, Schema, MaxSize,
 )]
