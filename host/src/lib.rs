@@ -5,5 +5,6 @@
 //! one subcommand to one module.
 #![deny(missing_docs)]
 
+pub mod dataset;
 pub mod error;
 pub mod spd;
