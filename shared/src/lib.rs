@@ -5,9 +5,12 @@
 //! * [`protocol`]: the wire messages of both directions.
 //! * [`framing`]: `COBS(postcard ‖ CRC-32) ‖ 0x00` encoder, streaming decoder
 //!   and sequence-gap accounting.
+//! * [`knee`]: the virtual knee (linear compliance, non-linear response,
+//!   hysteresis, scripted examiner) shared by the simulator and the emulated board.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 
 pub mod framing;
+pub mod knee;
 pub mod protocol;
 pub mod units;
