@@ -4,7 +4,7 @@
 //!
 //! Per sample tick, [`Rig::step`] takes the examiner's load `F(t)` (N, N·mm,
 //! about the joint origin, joint frame) from [`SCRIPT`], computes the knee's
-//! displacement `X = X0 + C F` ([`VirtualKnee`]), and feeds the chips:
+//! displacement `X = X0 + C F` ([`knee_intact_30`]), and feeds the chips:
 //! * load cell: `F` is moved to the sensor frame (inverse of the calibration's
 //!   transfer), turned into bridge counts by solving `M c = F_sensor` with the
 //!   calibration matrix `M`, offset by constant bridge offsets (what a tare
@@ -13,8 +13,9 @@
 //!   six joint angles come from the linkage's inverse kinematics (Newton from the
 //!   previous solution), then encoder counts (nearest count, wrap, zero offsets).
 //!
-//! The knee here is a small stand-in (linear compliance about a neutral pose)
-//! until the team's virtual-knee core (`laxity_shared::knee`) is merged.
+//! The knee is the team's shared virtual-knee core (`laxity_shared::knee`), linear
+//! here; the script is the emulated board's own, short [`SCRIPT`] (4.8 s) so that an
+//! emulated session stays short and within the linkage's reach.
 
 use super::ads131m06::Ads131m06Model;
 use super::as5047p::As5047pModel;
@@ -24,6 +25,7 @@ use core::cell::RefCell;
 use laxity_shared::kinematics::{
     counts_from_angles, inverse, pose_from_jcs, Geometry, IkError, IkOptions,
 };
+use laxity_shared::knee::{expand_upper, Knee, LoadKeyframe, LoadProfile};
 use laxity_shared::protocol::{Calibration, Limits};
 use laxity_shared::real::solve;
 use laxity_shared::units::DOF;
@@ -45,30 +47,8 @@ pub const COMPLIANCE_30_INTACT_UPPER_E5: [&[f64]; DOF] = [
     &[126.7],
 ];
 
-/// Expand a symmetric upper triangle scaled by 1e-5 into a full matrix.
-pub fn expand_upper(upper: &[&[f64]; DOF], scale: f64) -> [[f64; DOF]; DOF] {
-    let mut c = [[0.0; DOF]; DOF];
-    for (i, row) in upper.iter().enumerate() {
-        for (k, v) in row.iter().enumerate() {
-            let j = i + k;
-            c[i][j] = v * scale;
-            c[j][i] = v * scale;
-        }
-    }
-    c
-}
-
-/// A keyframe of the examiner's load profile.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Keyframe {
-    /// Time from the start of the script (s).
-    pub t_s: f32,
-    /// Load about the joint origin (N, N·mm), axis order.
-    pub load: [f32; DOF],
-}
-
-const fn kf(t_s: f32, fx: f32, my: f32) -> Keyframe {
-    Keyframe {
+const fn kf(t_s: f64, fx: f64, my: f64) -> LoadKeyframe {
+    LoadKeyframe {
         t_s,
         load: [fx, 0.0, 0.0, 0.0, my, 0.0],
     }
@@ -89,71 +69,44 @@ pub const SCRIPT_MIN_AP_N: f32 = -60.0;
 /// push that exceeds the soft limit, then rest. Piecewise linear between
 /// keyframes; the extremes are held for a while so that samples at any phase
 /// of the tick see them exactly.
-pub const SCRIPT: [Keyframe; 10] = [
+pub const SCRIPT: [LoadKeyframe; 10] = [
     kf(0.0, 0.0, 0.0),
     kf(0.4, 0.0, 0.0),
     kf(1.2, 60.0, 400.0),
-    kf(2.0, SCRIPT_MIN_AP_N, -400.0),
-    kf(2.2, SCRIPT_MIN_AP_N, -400.0),
+    kf(2.0, SCRIPT_MIN_AP_N as f64, -400.0),
+    kf(2.2, SCRIPT_MIN_AP_N as f64, -400.0),
     kf(2.8, 0.0, 0.0),
-    kf(3.4, SCRIPT_PEAK_AP_N, 0.0),
-    kf(3.7, SCRIPT_PEAK_AP_N, 0.0),
+    kf(3.4, SCRIPT_PEAK_AP_N as f64, 0.0),
+    kf(3.7, SCRIPT_PEAK_AP_N as f64, 0.0),
     kf(4.3, 0.0, 0.0),
     kf(4.8, 0.0, 0.0),
 ];
 
+/// [`SCRIPT`] as a profile of the shared virtual-knee core.
+pub const PROFILE: LoadProfile<'static> = LoadProfile { keyframes: &SCRIPT };
+
 /// Duration of [`SCRIPT`] (s).
-pub const SCRIPT_END_S: f32 = SCRIPT[SCRIPT.len() - 1].t_s;
+pub const SCRIPT_END_S: f32 = SCRIPT[SCRIPT.len() - 1].t_s as f32;
 
-/// The scripted load at `t_s` (held at the ends).
-pub fn script_load(t_s: f32) -> [f32; DOF] {
-    let s = &SCRIPT;
-    if t_s <= s[0].t_s {
-        return s[0].load;
-    }
-    for w in s.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        if t_s <= b.t_s {
-            let f = (t_s - a.t_s) / (b.t_s - a.t_s);
-            let mut out = a.load;
-            for (o, (x, y)) in out.iter_mut().zip(a.load.iter().zip(b.load.iter())) {
-                *o = x + f * (y - x);
-            }
-            return out;
-        }
-    }
-    s[s.len() - 1].load
+/// The scripted load at `t_s` (held at the ends), N and N·mm.
+pub fn script_load(t_s: f32) -> [f64; DOF] {
+    PROFILE.load_at(t_s as f64)
 }
 
-/// Linear compliance about a neutral pose: `X = X0 + C F` (mm, rad; N, N·mm).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VirtualKnee {
-    /// Compliance matrix (mm/N, 1/N, rad/(N·mm)).
-    pub compliance: [[f64; DOF]; DOF],
-    /// Neutral joint coordinates `X0` (mm, rad).
-    pub neutral: [f64; DOF],
-}
-
-impl VirtualKnee {
-    /// The intact knee at 30° flexion (neutral: pure flexion, `rz = −30°`).
-    pub fn intact_30() -> Self {
-        let mut neutral = [0.0; DOF];
-        neutral[5] = -(FLEXION_DEG as f64).to_radians();
-        Self {
-            compliance: expand_upper(&COMPLIANCE_30_INTACT_UPPER_E5, 1e-5),
-            neutral,
-        }
-    }
-
-    /// Displacement under `load`.
-    pub fn displacement(&self, load: &[f64; DOF]) -> [f64; DOF] {
-        let mut x = self.neutral;
-        for (xi, row) in x.iter_mut().zip(self.compliance.iter()) {
-            for (c, f) in row.iter().zip(load.iter()) {
-                *xi += c * f;
-            }
-        }
-        x
+/// The virtual knee of the emulated board: the shared core
+/// (`laxity_shared::knee::Knee`), linear, with the intact 30° compliance and
+/// the neutral pose of pure 30° flexion (`rz = −30°`), zero neutral load.
+pub fn knee_intact_30() -> Knee {
+    let mut neutral = [0.0; DOF];
+    neutral[5] = -(FLEXION_DEG as f64).to_radians();
+    // The printed 30° intact matrix is positive definite (checked by the core).
+    match Knee::new(
+        expand_upper(&COMPLIANCE_30_INTACT_UPPER_E5, 1e-5),
+        neutral,
+        [0.0; DOF],
+    ) {
+        Ok(k) => k,
+        Err(_) => unreachable!("the 30° intact compliance is SPD"),
     }
 }
 
@@ -338,10 +291,10 @@ pub struct RigState {
 }
 
 /// Knee, load cell and linkage together.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Rig {
     /// The knee.
-    pub knee: VirtualKnee,
+    pub knee: Knee,
     /// The load cell.
     pub cell: LoadCell,
     /// The linkage.
@@ -355,14 +308,14 @@ impl Rig {
     /// [`Linkage::emulated`].
     pub fn emulated(gain: u32) -> Self {
         Self {
-            knee: VirtualKnee::intact_30(),
+            knee: knee_intact_30(),
             cell: LoadCell::emulated(gain),
             linkage: Linkage::emulated(),
             faults: FaultScript::default(),
         }
     }
 
-    /// Apply the load of `t_s` (script time, s), deliver one conversion and six
+    /// Apply the load of `t_s` (script time, s) to the knee, deliver one conversion and six
     /// angles to the chip models and arm the scripted faults ([`FaultScript`]).
     /// If the inverse kinematics fails, the encoders keep their previous angles
     /// and the state says so.
@@ -379,12 +332,12 @@ impl Rig {
     /// Apply an arbitrary joint load (N, N·mm).
     pub fn apply(
         &mut self,
-        load: [f32; DOF],
+        load: [f64; DOF],
         adc: &RefCell<Ads131m06Model>,
         encoders: &[RefCell<As5047pModel>; DOF],
     ) -> RigState {
-        let l64 = load.map(|v| v as f64);
-        let x = self.knee.displacement(&l64);
+        let x = self.knee.displacement_under(&load);
+        let load = load.map(|v| v as f32);
         adc.borrow_mut()
             .convert_volts(self.cell.volts(&self.cell.counts(&load)));
         let counts = self.linkage.counts(&x).ok();
