@@ -391,7 +391,7 @@ pub struct ScriptClock {
 
 impl ScriptClock {
     /// Start without a tare after this long (µs of device time).
-    pub const AUTO_START_US: u64 = 2_000_000;
+    pub const AUTO_START_US: u64 = 5_000_000;
 
     /// A clock that has not started.
     pub const fn new() -> Self {
