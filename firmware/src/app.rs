@@ -225,6 +225,14 @@ impl<A: AdcBank, E: EncoderBank, C: Clock, L: ByteLink> App<A, E, C, L> {
         }
     }
 
+    /// Queue a [`Hello`] (for boards whose link can tell when a host connects,
+    /// e.g. USB CDC on the DTR rising edge), so that a host that opens the port
+    /// later still gets the identity first among the fresh frames.
+    pub fn announce(&mut self) {
+        let h = self.hello();
+        self.tx.push(&DeviceMsg::Hello(h), Class::Control);
+    }
+
     /// Read commands from the link and answer them (Ack/Nak), then flush queued
     /// frames to the link. Never blocks.
     pub fn poll(&mut self) {
@@ -384,8 +392,9 @@ impl<A: AdcBank, E: EncoderBank, C: Clock, L: ByteLink> App<A, E, C, L> {
     /// streaming (one per `tick_rate_hz / rate_hz` ticks). Never blocks on the link.
     pub fn sample(&mut self) {
         let adc = self.adc.read();
-        let enc = self.enc.read();
+        // Time stamp right after the conversion is read, before the encoders.
         let t_us = self.clock.now_us();
+        let enc = self.enc.read();
         self.last_t_us = t_us;
         let cpr = self.enc.counts_per_rev();
 

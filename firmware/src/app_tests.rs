@@ -161,6 +161,9 @@ fn hello_is_first_and_matches_the_protocol() {
     assert_eq!(h.sample_rate_hz, 1000);
     assert_eq!(h.calibration_id, 0);
     assert_eq!(h.geometry_id, Geometry::<f64>::nominal().id);
+    // announce() (a host opened the port) queues the same Hello, no Ack.
+    a.announce();
+    assert_eq!(drain(&mut a), vec![DeviceMsg::Hello(h)]);
     // GetInfo: Ack then Hello again.
     let out = command(&mut a, 7, Command::GetInfo);
     assert_eq!(out.len(), 2);

@@ -181,13 +181,18 @@ fn main() -> ! {
     else {
         panic!("USB bus")
     };
+    // Device serial from the 96-bit unique ID: wafer X, Y, number, lot (16 ASCII).
+    let Some(uid_text) = cortex_m::singleton!(: [u8; 16] = unique_id_text()) else {
+        panic!("serial text")
+    };
+    let uid_str: &'static str = core::str::from_utf8(uid_text).unwrap_or("0");
     let serial = SerialPort::new(usb_bus);
     let Ok(builder) = UsbDeviceBuilder::new(usb_bus, UsbVidPid(0x16c0, 0x27dd))
         .device_class(USB_CLASS_CDC)
         .strings(&[StringDescriptors::default()
             .manufacturer("laxity")
             .product("knee laxity instrument")
-            .serial_number("0")])
+            .serial_number(uid_str)])
     else {
         panic!("USB strings")
     };
@@ -196,6 +201,7 @@ fn main() -> ! {
 
     // --- Application ----------------------------------------------------------------
     let mut cfg = AppConfig::new("stm32f411-blackpill");
+    cfg.device_serial = laxity_shared::protocol::text(uid_str);
     cfg.tick_rate_hz = (1_000_000 / period_us.max(1)) as u32;
     cfg.stream_rate_hz = cfg.tick_rate_hz;
     // In a static, so that the RAM figure of the image includes the application.
@@ -208,8 +214,15 @@ fn main() -> ! {
     unsafe { cortex_m::peripheral::NVIC::unmask(pac::Interrupt::EXTI0) };
 
     let mut last_sample = app.clock_mut().now_us();
+    let mut was_open = false;
     loop {
         app.link_mut().service();
+        let open = app.link_mut().is_open();
+        if open && !was_open {
+            // A host opened the port: introduce the device again.
+            app.announce();
+        }
+        was_open = open;
         let now = app.clock_mut().now_us();
         if DRDY.swap(false, Ordering::AcqRel) || now.wrapping_sub(last_sample) >= 2 * period_us {
             last_sample = now;
@@ -217,4 +230,24 @@ fn main() -> ! {
         }
         app.poll();
     }
+}
+
+/// The chip's unique ID as 16 ASCII characters: X and Y on the wafer (4 hex
+/// digits each), wafer number (2 hex digits), the first 6 characters of the lot.
+fn unique_id_text() -> [u8; 16] {
+    const HEX: &[u8; 16] = b"0123456789ABCDEF";
+    let uid = stm32f4xx_hal::signature::Uid::get();
+    let mut out = [b'0'; 16];
+    let mut put = |at: usize, v: u32, digits: usize| {
+        for k in 0..digits {
+            out[at + k] = HEX[((v >> (4 * (digits - 1 - k))) & 0xF) as usize];
+        }
+    };
+    put(0, uid.x() as u32, 4);
+    put(4, uid.y() as u32, 4);
+    put(8, uid.waf_num() as u32, 2);
+    for (o, b) in out[10..].iter_mut().zip(uid.lot_num().bytes()) {
+        *o = if b.is_ascii_alphanumeric() { b } else { b'_' };
+    }
+    out
 }
