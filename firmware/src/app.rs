@@ -10,8 +10,9 @@
 //! ## What a sample carries
 //! * Every tick is checked for limits and faults, streaming or not.
 //! * Streaming at `rate_hz` keeps one tick in `tick_rate_hz / rate_hz`; the
-//!   status of a streamed sample is the OR of the statuses of the ticks since
-//!   the previous streamed one, so no flag is lost by decimation.
+//!   fault and limit bits of a streamed sample are the OR over the ticks since
+//!   the previous streamed one, so no flag is lost by decimation; the label bits
+//!   (`TEST_ACTIVE`, `NOT_TARED`) are those of the streamed tick.
 //! * **Faulted values are never silent data.** When the ADC read fails, the
 //!   sample's `bridge_counts` are 0 and its `load` is NaN on all six axes; when
 //!   the encoder read fails, `encoder_counts` are 0 and `displacement` is NaN.
@@ -488,7 +489,11 @@ impl<A: AdcBank, E: EncoderBank, C: Clock, L: ByteLink> App<A, E, C, L> {
             }
         }
 
-        self.latched.set(status.0);
+        // Faults and limit flags of skipped ticks are latched; the label bits
+        // (TEST_ACTIVE, NOT_TARED) describe the streamed tick itself, so that a
+        // sample after TestEnded never carries TEST_ACTIVE from a skipped tick.
+        const LABELS: u32 = Status::TEST_ACTIVE | Status::NOT_TARED;
+        self.latched = Status((self.latched.0 & !LABELS) | status.0);
         if self.streaming {
             let every = (self.cfg.tick_rate_hz / self.rate_hz.max(1)).max(1);
             if self.tick % every == 0 {

@@ -731,3 +731,109 @@ fn displacement_follows_the_linkage() {
         s.displacement
     );
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn any_kind() -> impl Strategy<Value = TestKind> {
+        prop_oneof![
+            Just(TestKind::Lachman),
+            Just(TestKind::PivotShift),
+            (0usize..6, any::<bool>()).prop_map(|(a, p)| TestKind::SingleDof {
+                axis: Axis::ALL[a],
+                direction: if p {
+                    Direction::Positive
+                } else {
+                    Direction::Negative
+                },
+            }),
+        ]
+    }
+
+    fn any_command() -> impl Strategy<Value = Command> {
+        prop_oneof![
+            Just(Command::GetInfo),
+            Just(Command::Tare),
+            prop::sample::select(vec![0u32, 1, 7, 100, 250, 300, 500, 1000, 2000])
+                .prop_map(|rate_hz| Command::StartStream { rate_hz }),
+            Just(Command::StopStream),
+            (
+                any_kind(),
+                prop::sample::select(vec![0.0f32, 30.0, 90.0, 200.0, f32::NAN])
+            )
+                .prop_map(|(kind, flexion_deg)| Command::StartTest { kind, flexion_deg }),
+            Just(Command::StopTest),
+            prop::array::uniform6(prop::sample::select(vec![
+                -1.0f32, 0.0, 50.0, 199.0, 250.0, 19_000.0, 25_000.0
+            ]))
+            .prop_map(|load_abs_max| Command::SetSoftLimits(Limits { load_abs_max })),
+            (
+                any::<u32>(),
+                prop::sample::select(vec![1e-4f32, 0.0, f32::NAN])
+            )
+                .prop_map(|(id, d)| {
+                    let mut c = AppConfig::nominal_calibration();
+                    c.id = id;
+                    c.matrix[3][3] = d;
+                    Command::SetCalibration(c)
+                }),
+        ]
+    }
+
+    proptest! {
+        /// Any command sequence, interleaved with ticks: every command is
+        /// answered exactly once and in order (Ack or Nak with its id), samples
+        /// are numbered without gaps (the link takes everything), a sample has
+        /// TEST_ACTIVE exactly between TestStarted and TestEnded, and nothing
+        /// is dropped.
+        #[test]
+        fn commands_are_answered_once_and_the_stream_stays_consistent(
+            script in prop::collection::vec((any_command(), 0usize..4), 1..40)
+        ) {
+            let mut cfg = AppConfig::new("p");
+            cfg.tare_samples = 2;
+            let mut a = app_with(cfg);
+            let mut out = drain(&mut a);
+            for (i, (cmd, n)) in script.iter().enumerate() {
+                send(&mut a, i as u16, *cmd);
+                out.extend(drain(&mut a));
+                ticks(&mut a, *n);
+                out.extend(drain(&mut a));
+            }
+            let answers: Vec<u16> = out
+                .iter()
+                .filter_map(|m| match m {
+                    DeviceMsg::Ack { id } | DeviceMsg::Nak { id, .. } => Some(*id),
+                    _ => None,
+                })
+                .collect();
+            prop_assert_eq!(answers, (0..script.len() as u16).collect::<Vec<_>>());
+            let mut next_seq = 0u32;
+            let mut in_test = false;
+            for m in &out {
+                match m {
+                    DeviceMsg::Sample(s) => {
+                        prop_assert_eq!(s.seq, next_seq);
+                        next_seq += 1;
+                        prop_assert_eq!(s.status.has(Status::TEST_ACTIVE), in_test);
+                    }
+                    DeviceMsg::Event(e) => match e.event {
+                        Event::TestStarted { .. } => {
+                            prop_assert!(!in_test);
+                            in_test = true;
+                        }
+                        Event::TestEnded { .. } => {
+                            prop_assert!(in_test);
+                            in_test = false;
+                        }
+                        Event::FramesDropped { .. } => prop_assert!(false, "nothing may drop"),
+                        _ => {}
+                    },
+                    _ => {}
+                }
+            }
+            prop_assert_eq!(a.dropped_total(), 0);
+        }
+    }
+}
