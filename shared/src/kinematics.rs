@@ -299,31 +299,38 @@ impl<T: Real> Geometry<T> {
 }
 
 /// Joint angle (rad) of an encoder reading, wrapped to `[−π, π)` about the zero
-/// count: the count difference is taken modulo `counts_per_rev` and mapped to
+/// count: the count difference (`count − zero`, or `zero − count` for a
+/// `reversed` encoder) is taken modulo `counts_per_rev` and mapped to
 /// `[−cpr/2, cpr/2)`, so a joint that crosses the encoder's 0/cpr−1 boundary
-/// keeps a continuous angle. `reversed` flips the sign.
+/// keeps a continuous angle.
 pub fn counts_to_angle<T: Real>(count: u16, zero: u16, counts_per_rev: u32, reversed: bool) -> T {
     let cpr = counts_per_rev.max(1) as i64;
-    let mut d = (count as i64 - zero as i64).rem_euclid(cpr);
+    let raw = if reversed {
+        zero as i64 - count as i64
+    } else {
+        count as i64 - zero as i64
+    };
+    let mut d = raw.rem_euclid(cpr);
     if d >= cpr - cpr / 2 {
         d -= cpr;
     }
-    // |d| ≤ cpr/2 fits i32 for any u32 resolution up to 2^32.
-    let a = T::from_i32(d as i32) * (T::of(2.0) * T::PI / T::from_i32(cpr as i32));
-    if reversed {
-        -a
-    } else {
-        a
-    }
+    // |d| ≤ cpr/2 fits i32 for any u32 resolution.
+    T::from_i32(d as i32) * (T::of(2.0) * T::PI / T::from_i32(cpr as i32))
 }
 
 /// The encoder reading of a joint angle (rad), the inverse of
 /// [`counts_to_angle`] up to quantisation (nearest count).
 pub fn angle_to_counts<T: Real>(angle: T, zero: u16, counts_per_rev: u32, reversed: bool) -> u16 {
     let cpr = counts_per_rev.max(1) as i64;
-    let a = if reversed { -angle } else { angle };
-    let d = (a * T::of(cpr as f64) / (T::of(2.0) * T::PI)).round().f64() as i64;
-    ((zero as i64 + d).rem_euclid(cpr)) as u16
+    let d = (angle * T::of(cpr as f64) / (T::of(2.0) * T::PI))
+        .round()
+        .f64() as i64;
+    let c = if reversed {
+        zero as i64 - d
+    } else {
+        zero as i64 + d
+    };
+    c.rem_euclid(cpr) as u16
 }
 
 /// All six joint angles of a geometry from encoder counts.

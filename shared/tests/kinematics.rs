@@ -249,6 +249,9 @@ fn encoder_wrap_hand_values() {
     // Half a turn is −π (the range is [−π, π)).
     let a: f64 = counts_to_angle(8192, 0, 16384, false);
     assert_eq!(a, -PI);
+    // Also for a reversed encoder (the wrap is applied after the reversal).
+    let a: f64 = counts_to_angle(7794, 15986, 16384, true);
+    assert_eq!(a, -PI);
     // A 12-bit encoder: 1024 counts from zero = quarter turn.
     let a: f64 = counts_to_angle(1024, 0, 4096, false);
     assert!((a - PI / 2.0).abs() < 1e-15);
