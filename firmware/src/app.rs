@@ -10,8 +10,9 @@
 //! ## What a sample carries
 //! * Every tick is checked for limits and faults, streaming or not.
 //! * Streaming at `rate_hz` keeps one tick in `tick_rate_hz / rate_hz`; the
-//!   status of a streamed sample is the OR of the statuses of the ticks since
-//!   the previous streamed one, so no flag is lost by decimation.
+//!   fault and limit bits of a streamed sample are the OR over the ticks since
+//!   the previous streamed one, so no flag is lost by decimation; the label bits
+//!   (`TEST_ACTIVE`, `NOT_TARED`) are those of the streamed tick.
 //! * **Faulted values are never silent data.** When the ADC read fails, the
 //!   sample's `bridge_counts` are 0 and its `load` is NaN on all six axes; when
 //!   the encoder read fails, `encoder_counts` are 0 and `displacement` is NaN.
@@ -225,6 +226,14 @@ impl<A: AdcBank, E: EncoderBank, C: Clock, L: ByteLink> App<A, E, C, L> {
         }
     }
 
+    /// Queue a [`Hello`] (for boards whose link can tell when a host connects,
+    /// e.g. USB CDC on the DTR rising edge), so that a host that opens the port
+    /// later still gets the identity first among the fresh frames.
+    pub fn announce(&mut self) {
+        let h = self.hello();
+        self.tx.push(&DeviceMsg::Hello(h), Class::Control);
+    }
+
     /// Read commands from the link and answer them (Ack/Nak), then flush queued
     /// frames to the link. Never blocks.
     pub fn poll(&mut self) {
@@ -384,8 +393,9 @@ impl<A: AdcBank, E: EncoderBank, C: Clock, L: ByteLink> App<A, E, C, L> {
     /// streaming (one per `tick_rate_hz / rate_hz` ticks). Never blocks on the link.
     pub fn sample(&mut self) {
         let adc = self.adc.read();
-        let enc = self.enc.read();
+        // Time stamp right after the conversion is read, before the encoders.
         let t_us = self.clock.now_us();
+        let enc = self.enc.read();
         self.last_t_us = t_us;
         let cpr = self.enc.counts_per_rev();
 
@@ -479,7 +489,11 @@ impl<A: AdcBank, E: EncoderBank, C: Clock, L: ByteLink> App<A, E, C, L> {
             }
         }
 
-        self.latched.set(status.0);
+        // Faults and limit flags of skipped ticks are latched; the label bits
+        // (TEST_ACTIVE, NOT_TARED) describe the streamed tick itself, so that a
+        // sample after TestEnded never carries TEST_ACTIVE from a skipped tick.
+        const LABELS: u32 = Status::TEST_ACTIVE | Status::NOT_TARED;
+        self.latched = Status((self.latched.0 & !LABELS) | status.0);
         if self.streaming {
             let every = (self.cfg.tick_rate_hz / self.rate_hz.max(1)).max(1);
             if self.tick % every == 0 {
