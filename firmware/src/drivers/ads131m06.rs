@@ -1,9 +1,10 @@
 //! TI ADS131M06: six-channel, simultaneous-sampling, 24-bit ΔΣ ADC (one channel
 //! per strain bridge of the six-axis load cell).
 //!
-//! Written from the ADS131M06 datasheet (TI SBAS1012, same layout as the other
-//! ADS131M0x parts). Sections cited by title, with the numbering of the ADS131M0x
-//! family datasheets ("8.5.1.x" = Programming / Interface):
+//! Written from the TI ADS131M06 datasheet (Feb. 2020, rev. A Feb. 2021; the
+//! automotive ADS131M06-Q1, SBASAF2, has the same interface) and checked against
+//! the other ADS131M0x datasheets, which share the interface and the numbering
+//! of section 8.5.1 (Programming / Interface). Sections cited by title:
 //!
 //! * *SPI Communication Frames* / *SPI Communication Words* (8.5.1.7–8.5.1.8): a
 //!   frame is one command-response word, one word per channel and one CRC word;
@@ -15,7 +16,7 @@
 //!   RESET `0011h` → `FF2xh` with x the channel count (`FF26h` here), latched only
 //!   at the end of a complete frame; RREG `101a aaaa annn nnnn`; WREG
 //!   `011a aaaa annn nnnn` → `010a aaaa ammm mmmm`.
-//! * *Cyclic Redundancy Check (CRC)* (8.5.1.11, Table 8-7): the output CRC is
+//! * *Cyclic Redundancy Check (CRC)* (Table 8-7 of the -Q1 edition): the output CRC is
 //!   always present, covers every word of the frame before it (padding included),
 //!   CCITT polynomial `x^16 + x^12 + x^5 + 1` (`1021h`), seed `FFFFh`.
 //! * *DRDY* (Data Ready): active low, asserted when conversion data are ready,
