@@ -5,5 +5,7 @@
 //! one subcommand to one module.
 #![deny(missing_docs)]
 
+pub mod csv;
 pub mod error;
+pub mod pseudonym;
 pub mod session;
