@@ -5,7 +5,12 @@
 //! one subcommand to one module.
 #![deny(missing_docs)]
 
+pub mod acquire;
 pub mod csv;
 pub mod error;
+pub mod export;
+pub mod inspect;
+pub mod ports;
 pub mod pseudonym;
+pub mod record;
 pub mod session;

@@ -10,7 +10,34 @@ use std::process::ExitCode;
 type Entry = (&'static str, &'static str, fn(lexopt::Parser) -> Result<()>);
 
 /// Every subcommand, in data-flow order.
-const COMMANDS: &[Entry] = &[("version", "print the version and protocol", cmd_version)];
+const COMMANDS: &[Entry] = &[
+    ("version", "print the version and protocol", cmd_version),
+    (
+        "ports",
+        "list serial ports (USB ids, serial numbers)",
+        laxity_host::ports::cmd,
+    ),
+    (
+        "record",
+        "record a session from the instrument",
+        laxity_host::record::cmd,
+    ),
+    (
+        "inspect",
+        "summarise a session: tests, gaps, damage, provenance",
+        laxity_host::inspect::cmd,
+    ),
+    (
+        "export",
+        "write a session as plain CSV or OpenSim .sto",
+        laxity_host::export::cmd_export,
+    ),
+    (
+        "import",
+        "turn a plain CSV of another rig into a session",
+        laxity_host::export::cmd_import,
+    ),
+];
 
 fn cmd_version(_: lexopt::Parser) -> Result<()> {
     println!(
