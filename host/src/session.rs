@@ -815,25 +815,35 @@ impl SessionReader {
             match found {
                 Some(i) => {
                     let cand = pos + i as u64;
-                    if self.chunk_ok_at(cand)? {
-                        self.damage.skipped_bytes += cand - start;
-                        self.offset = cand;
-                        self.file
-                            .seek(SeekFrom::Start(cand))
-                            .map_err(|e| Error::file(&self.path, format!("seek error: {e}")))?;
-                        return Ok(true);
+                    match self.chunk_at(cand)? {
+                        Candidate::Valid => {
+                            self.damage.skipped_bytes += cand - start;
+                            self.offset = cand;
+                            self.file
+                                .seek(SeekFrom::Start(cand))
+                                .map_err(|e| Error::file(&self.path, format!("seek error: {e}")))?;
+                            return Ok(true);
+                        }
+                        Candidate::RunsPastEnd => {
+                            // A plausible chunk cut by the end of the file: the torn tail.
+                            self.damage.skipped_bytes += cand - start;
+                            self.offset = cand;
+                            self.torn(cand, self.file_len - cand);
+                            return Ok(false);
+                        }
+                        Candidate::Invalid => pos = cand + 1,
                     }
-                    pos = cand + 1;
                 }
                 None => pos += (want.saturating_sub(3)).max(1) as u64,
             }
         }
     }
 
-    /// Whether a complete chunk with a valid CRC starts at `at`.
-    fn chunk_ok_at(&mut self, at: u64) -> Result<bool> {
-        if at + ((CHUNK_HEADER_LEN + CHUNK_TRAILER_LEN) as u64) > self.file_len {
-            return Ok(false);
+    /// What starts at `at`: a complete chunk with a valid CRC, a plausible chunk
+    /// header whose chunk runs past the end of the file, or neither.
+    fn chunk_at(&mut self, at: u64) -> Result<Candidate> {
+        if at + (CHUNK_HEADER_LEN as u64) > self.file_len {
+            return Ok(Candidate::RunsPastEnd);
         }
         self.file
             .seek(SeekFrom::Start(at))
@@ -841,10 +851,11 @@ impl SessionReader {
         let mut head = [0u8; CHUNK_HEADER_LEN];
         self.read(&mut head)?;
         let len = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
-        if len > MAX_CHUNK_LEN
-            || at + (CHUNK_HEADER_LEN + len as usize + CHUNK_TRAILER_LEN) as u64 > self.file_len
-        {
-            return Ok(false);
+        if len > MAX_CHUNK_LEN || ChunkKind::from_u8(head[4]).is_none() {
+            return Ok(Candidate::Invalid);
+        }
+        if at + (CHUNK_HEADER_LEN + len as usize + CHUNK_TRAILER_LEN) as u64 > self.file_len {
+            return Ok(Candidate::RunsPastEnd);
         }
         let mut body = vec![0u8; len as usize + CHUNK_TRAILER_LEN];
         self.read(&mut body)?;
@@ -852,8 +863,19 @@ impl SessionReader {
         let mut digest = CRC.digest();
         digest.update(&head[4..]);
         digest.update(&body[..len as usize]);
-        Ok(digest.finalize() == crc_stored)
+        Ok(if digest.finalize() == crc_stored {
+            Candidate::Valid
+        } else {
+            Candidate::Invalid
+        })
     }
+}
+
+/// What a resynchronising reader found at a chunk magic.
+enum Candidate {
+    Valid,
+    RunsPastEnd,
+    Invalid,
 }
 
 impl Iterator for SessionReader {
