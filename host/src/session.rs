@@ -236,8 +236,8 @@ pub struct SessionWriter {
     rx_us: u64,
     /// Chunks framed but not yet written.
     out: Vec<u8>,
-    /// When the oldest unwritten data arrived.
-    oldest: Option<Instant>,
+    /// Writer-clock time (µs) when the oldest unwritten data arrived.
+    oldest_us: Option<u64>,
     last_sync: Instant,
     manual_us: u64,
     bytes_written: u64,
@@ -283,7 +283,7 @@ impl SessionWriter {
             rx: Vec::with_capacity(WRITER_CHUNK_LEN),
             rx_us: 0,
             out: Vec::new(),
-            oldest: None,
+            oldest_us: None,
             last_sync: now,
             manual_us: 0,
             bytes_written: buf.len() as u64,
@@ -292,7 +292,8 @@ impl SessionWriter {
     }
 
     /// Use caller-supplied host times ([`SessionWriter::set_time_us`]) instead of
-    /// the wall clock (simulator, import, tests).
+    /// the wall clock (simulator, import, tests); the 100 ms flush rule then
+    /// follows that clock too, so chunking does not depend on machine speed.
     pub fn with_manual_clock(mut self) -> Self {
         self.clock = Clock::Manual;
         self
@@ -334,7 +335,7 @@ impl SessionWriter {
         if self.rx.is_empty() {
             self.rx_us = self.now_us();
         }
-        self.oldest.get_or_insert_with(Instant::now);
+        self.mark_pending();
         let mut rest = bytes;
         while !rest.is_empty() {
             let room = WRITER_CHUNK_LEN - self.rx.len();
@@ -367,7 +368,7 @@ impl SessionWriter {
         self.seal_rx();
         let us = self.now_us();
         push_chunk(&mut self.out, ChunkKind::Tx, us, bytes);
-        self.oldest.get_or_insert_with(Instant::now);
+        self.mark_pending();
         self.tick()
     }
 
@@ -381,15 +382,24 @@ impl SessionWriter {
         .map_err(|e| Error::file(&self.path, format!("cannot encode note: {e}")))?;
         let us = self.now_us();
         push_chunk(&mut self.out, ChunkKind::Note, us, &json);
-        self.oldest.get_or_insert_with(Instant::now);
+        self.mark_pending();
         self.tick()
     }
 
-    /// Write buffered data if the oldest of it is at least [`FLUSH_INTERVAL`] old.
+    fn mark_pending(&mut self) {
+        if self.oldest_us.is_none() {
+            self.oldest_us = Some(self.now_us());
+        }
+    }
+
+    /// Write buffered data if the oldest of it is at least [`FLUSH_INTERVAL`] old
+    /// on the writer's clock (wall clock, or the manual clock's data time).
     /// Call this at least every 50 ms while recording.
     pub fn tick(&mut self) -> Result<()> {
-        match self.oldest {
-            Some(t) if t.elapsed() >= FLUSH_INTERVAL => self.flush(),
+        match self.oldest_us {
+            Some(t) if self.now_us().saturating_sub(t) >= FLUSH_INTERVAL.as_micros() as u64 => {
+                self.flush()
+            }
             _ => Ok(()),
         }
     }
@@ -436,7 +446,7 @@ impl SessionWriter {
             self.bytes_written += self.out.len() as u64;
             self.out.clear();
         }
-        self.oldest = None;
+        self.oldest_us = None;
         Ok(())
     }
 }
