@@ -9,6 +9,7 @@ pub mod acquire;
 pub mod csv;
 pub mod error;
 pub mod export;
+pub mod flash;
 pub mod inspect;
 pub mod ports;
 pub mod pseudonym;

@@ -13,6 +13,11 @@ type Entry = (&'static str, &'static str, fn(lexopt::Parser) -> Result<()>);
 const COMMANDS: &[Entry] = &[
     ("version", "print the version and protocol", cmd_version),
     (
+        "flash",
+        "program the firmware through a debug probe (probe-rs)",
+        laxity_host::flash::cmd,
+    ),
+    (
         "ports",
         "list serial ports (USB ids, serial numbers)",
         laxity_host::ports::cmd,
