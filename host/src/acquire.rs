@@ -209,10 +209,12 @@ fn read_link<L: Read>(link: &mut L, buf: &mut [u8]) -> ReadResult {
     }
 }
 
+/// Write a command. Deliberately no `flush()`: on a serial port that is
+/// `tcdrain`, which blocks until the peer has read everything, and a device
+/// busy writing to us (a full input queue on our side) then deadlocks with us.
+/// The bytes are in the kernel's hands once `write` returns.
 fn write_link<L: Write>(link: &mut L, bytes: &[u8]) -> std::result::Result<(), String> {
-    link.write_all(bytes)
-        .and_then(|_| link.flush())
-        .map_err(|e| e.to_string())
+    link.write_all(bytes).map_err(|e| e.to_string())
 }
 
 /// Ask for a `Hello` and wait for it; returns it with every byte received so

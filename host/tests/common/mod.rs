@@ -204,6 +204,33 @@ pub fn wait_drained(slave: &Mutex<TTYPort>) {
     }
 }
 
+/// Write everything, waiting out a slow reader (the recorder may be descheduled
+/// on a loaded machine); fails only if the link is gone or after 60 s.
+fn write_all_patiently(
+    master: &mut TTYPort,
+    mut data: &[u8],
+    hang_up: &AtomicBool,
+) -> std::io::Result<()> {
+    let t = Instant::now();
+    while !data.is_empty() {
+        if hang_up.load(Ordering::Relaxed) {
+            return Err(std::io::ErrorKind::BrokenPipe.into());
+        }
+        match master.write(data) {
+            Ok(n) => data = &data[n..],
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::TimedOut
+                        | std::io::ErrorKind::WouldBlock
+                        | std::io::ErrorKind::Interrupted
+                ) && t.elapsed() < Duration::from_secs(60) => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run(
     master: &mut TTYPort,
@@ -310,7 +337,7 @@ fn run(
                     .map(|(_, d)| d);
                 let hold = script.hold_after == Some(s);
                 if pause.is_some() || hold {
-                    master.write_all(&out).unwrap();
+                    let _ = write_all_patiently(master, &out, hang_up);
                     out.clear();
                     if let Some(d) = pause {
                         std::thread::sleep(d);
@@ -333,7 +360,7 @@ fn run(
                 }
             }
         }
-        if !out.is_empty() && master.write_all(&out).is_err() {
+        if !out.is_empty() && write_all_patiently(master, &out, hang_up).is_err() {
             return;
         }
         if streaming {

@@ -1,0 +1,231 @@
+//! The `laxity record` binary driven non-interactively: typed commands on stdin,
+//! `--duration`, SIGINT (Ctrl-C), and its argument errors.
+
+mod common;
+
+use common::Script;
+use laxity_host::inspect::test_groups;
+use laxity_host::session::read_session;
+use laxity_shared::units::TestKind;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("laxity-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn record_cmd(port: &str, out: &Path, dir: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_laxity"));
+    c.args(["record", "--port", port, "--out"])
+        .arg(out)
+        .args([
+            "--subject",
+            "s-01",
+            "--side",
+            "right",
+            "--condition",
+            "acl_deficient",
+        ])
+        .args(["--notes", "cli test", "--key-file"])
+        .arg(dir.join("subject.key"));
+    c
+}
+
+#[test]
+fn typed_commands_label_a_test_and_ctrl_c_stops_cleanly() {
+    let dir = tmpdir("cmds");
+    let dev = common::start(Script {
+        samples: u32::MAX,
+        disconnect_at_end: false,
+        batch: 5,
+        ..Script::default()
+    });
+    let out = dir.join("s.lxs");
+    let mut child = record_cmd(&dev.path, &out, &dir)
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let wait_sent = |n: u32, child: &mut std::process::Child| {
+        let t = Instant::now();
+        while dev.sent.load(Ordering::SeqCst) < n {
+            if t.elapsed() > Duration::from_secs(60) {
+                let _ = child.kill();
+                let mut e = String::new();
+                let _ = std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut e);
+                panic!(
+                    "device stuck at {} of {n} samples; recorder said: {e}",
+                    dev.sent.load(Ordering::SeqCst)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    wait_sent(100, &mut child);
+    writeln!(stdin, "tare").unwrap();
+    writeln!(stdin, "bogus").unwrap(); // answered with a hint, ignored
+    writeln!(stdin, "start IE- 45").unwrap();
+    let n0 = dev.sent.load(Ordering::SeqCst);
+    wait_sent(n0 + 300, &mut child);
+    writeln!(stdin, "stop").unwrap();
+    let n1 = dev.sent.load(Ordering::SeqCst);
+    wait_sent(n1 + 100, &mut child);
+    // Ctrl-C.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
+    }
+    let o = child.wait_with_output().unwrap();
+    dev.hang_up.store(true, Ordering::SeqCst);
+    let ledger = dev.join();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let last = err.lines().last().unwrap();
+    assert!(
+        last.starts_with("stopped by the operator; session saved to ")
+            && last.contains(out.to_str().unwrap()),
+        "{err}"
+    );
+    assert!(
+        err.contains("(e.g. `start AP+ 30`)"),
+        "hint for `bogus` missing: {err}"
+    );
+    let s = read_session(&out).unwrap();
+    assert!(s.damage.clean_end);
+    assert_eq!(s.header.condition, "acl_deficient");
+    assert_eq!(s.header.notes, "cli test");
+    assert_eq!(s.header.subject_pseudonym.len(), 64);
+    assert!(!std::fs::read_to_string(&out)
+        .unwrap_or_default()
+        .contains("s-01"));
+    let g = test_groups(&s);
+    assert_eq!(g.groups.len(), 1);
+    assert_eq!(g.groups[0].kind, TestKind::parse("IE-").unwrap());
+    assert_eq!(g.groups[0].flexion_deg, 45.0);
+    assert_eq!(g.groups[0].rows.len(), ledger.in_test.len());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn duration_ends_a_non_interactive_recording() {
+    let dir = tmpdir("duration");
+    let dev = common::start(Script {
+        samples: u32::MAX,
+        disconnect_at_end: false,
+        batch: 2,
+        ..Script::default()
+    });
+    let out = dir.join("s.lxs");
+    let o = record_cmd(&dev.path, &out, &dir)
+        .args(["--duration", "0.5"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    dev.hang_up.store(true, Ordering::SeqCst);
+    let ledger = dev.join();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("requested duration reached; session saved to"),
+        "{err}"
+    );
+    let s = read_session(&out).unwrap();
+    let seqs: Vec<u32> = s.samples().map(|x| x.seq).collect();
+    assert_eq!(seqs, ledger.intact[..seqs.len()].to_vec());
+    assert!(!seqs.is_empty());
+    // A second recording onto the same file is refused before touching the port.
+    let o = record_cmd("/nonexistent-port", &out, &dir)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("already exists"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn argument_and_port_errors_are_one_line() {
+    let dir = tmpdir("args");
+    let out = dir.join("s.lxs");
+    let key = dir.join("k");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["record", "--out", "x.lxs"], "--port PATH is required"),
+        (
+            vec![
+                "record",
+                "--port",
+                "/dev/null-nope",
+                "--out",
+                out.to_str().unwrap(),
+                "--subject",
+                "a",
+                "--side",
+                "up",
+                "--condition",
+                "intact",
+            ],
+            "--side: `up` is not left or right",
+        ),
+        (
+            vec![
+                "record",
+                "--port",
+                "/dev/null-nope",
+                "--out",
+                out.to_str().unwrap(),
+                "--side",
+                "left",
+                "--condition",
+                "intact",
+            ],
+            "--subject ID is required",
+        ),
+        (
+            vec![
+                "record",
+                "--port",
+                "/nonexistent/tty",
+                "--out",
+                out.to_str().unwrap(),
+                "--subject",
+                "a",
+                "--side",
+                "left",
+                "--condition",
+                "intact",
+                "--key-file",
+                key.to_str().unwrap(),
+            ],
+            "/nonexistent/tty: cannot open serial port",
+        ),
+        (
+            vec![
+                "record",
+                "--port",
+                "p",
+                "--out",
+                out.to_str().unwrap(),
+                "--duration",
+                "-1",
+            ],
+            "--duration: `-1` is not a positive number",
+        ),
+    ];
+    for (args, want) in cases {
+        let o = Command::new(env!("CARGO_BIN_EXE_laxity"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(want), "{err:?} should contain {want:?}");
+    }
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
