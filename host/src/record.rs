@@ -380,3 +380,67 @@ pub fn render(s: &LiveState, port: &str, out: &Path) -> String {
     }
     t
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use laxity_shared::protocol::Sample;
+    use laxity_shared::units::TestKind;
+
+    #[test]
+    fn live_view_shows_display_units() {
+        let s = LiveState {
+            last_sample: Some(Sample {
+                seq: 1,
+                t_us: 0,
+                bridge_counts: [0; 6],
+                encoder_counts: [0; 6],
+                // Fx 12.5 N, Mx 1500 N·mm = 1.5 N·m; rx 0.5 rad = 28.648 deg (180/π · 0.5).
+                load: [12.5, 0.0, 0.0, 1500.0, 0.0, -250.0],
+                displacement: [1.25, 0.0, 0.0, 0.5, 0.0, 0.0],
+                status: Status(Status::SOFT_LIMIT | Status::ADC_CRC),
+            }),
+            active_test: Some((TestKind::parse("AP+").unwrap(), 30.0, 42)),
+            ..LiveState::default()
+        };
+        let t = render(&s, "/dev/ttyACM0", Path::new("s.lxs"));
+        assert!(t.contains("fx=  +12.500 N"), "{t}");
+        assert!(t.contains("mx=   +1.500 N·m"), "{t}");
+        assert!(t.contains("mz=   -0.250 N·m"), "{t}");
+        assert!(t.contains("tx=   +1.250 mm"), "{t}");
+        assert!(t.contains("rx=  +28.648 deg"), "{t}");
+        assert!(t.contains("SOFT LIMIT") && t.contains("FAULT"), "{t}");
+        assert!(
+            t.contains("test: AP+ at 30.0 deg flexion, 42 samples"),
+            "{t}"
+        );
+    }
+
+    #[test]
+    fn typed_commands_parse() {
+        assert_eq!(Control::parse("tare"), Ok(Control::Tare));
+        assert_eq!(
+            Control::parse("start ie- 45.5"),
+            Ok(Control::StartTest(TestKind::parse("IE-").unwrap(), 45.5))
+        );
+        assert_eq!(
+            Control::parse("s lachman 20"),
+            Ok(Control::StartTest(TestKind::Lachman, 20.0))
+        );
+        assert_eq!(Control::parse("stop"), Ok(Control::StopTest));
+        assert_eq!(Control::parse("q"), Ok(Control::Quit));
+        assert!(Control::parse("start XX+ 30")
+            .unwrap_err()
+            .contains("unknown test"));
+        assert!(Control::parse("start AP+")
+            .unwrap_err()
+            .contains("missing flexion"));
+        assert!(Control::parse("start AP+ NaN")
+            .unwrap_err()
+            .contains("bad flexion"));
+        assert!(Control::parse("start AP+ 500")
+            .unwrap_err()
+            .contains("bad flexion"));
+        assert!(Control::parse("dance").is_err());
+    }
+}

@@ -229,3 +229,25 @@ fn argument_and_port_errors_are_one_line() {
     assert!(!out.exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn ports_lists_or_says_why_not() {
+    let o = Command::new(env!("CARGO_BIN_EXE_laxity"))
+        .args(["ports", "--json"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    if o.status.success() {
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let ports = j.as_array().expect("a JSON array");
+        // Pseudo-terminals are never listed.
+        assert!(ports
+            .iter()
+            .all(|p| !p["path"].as_str().unwrap_or("").contains("/pts/")));
+    } else {
+        // No /sys/class/tty (some containers): one line, exit 2.
+        assert_eq!(o.status.code(), Some(2));
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains("/sys/class/tty"), "{err}");
+    }
+}

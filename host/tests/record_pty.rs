@@ -261,3 +261,28 @@ fn operator_stop_flag_ends_cleanly() {
     assert!(s.damage.is_clean(), "{:?}", s.damage);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn silent_device_fails_the_handshake_clearly() {
+    let dir = tmpdir("silent");
+    let dev = common::start(Script {
+        silent: true,
+        disconnect_at_end: false,
+        ..Script::default()
+    });
+    let mut port = open(&dev);
+    let (_tx, rx) = mpsc::channel();
+    let stop = AtomicBool::new(false);
+    let out = dir.join("s.lxs");
+    let mut opts = options(&dev, out.clone());
+    opts.handshake_timeout = Duration::from_secs(1);
+    let e = acquire::record(&mut port, &opts, &rx, &stop, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    dev.hang_up.store(true, Ordering::SeqCst);
+    let ledger = dev.join();
+    assert!(e.contains("no Hello from the device within 1.0 s"), "{e}");
+    assert!(matches!(ledger.commands.first(), Some(Command::GetInfo)));
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

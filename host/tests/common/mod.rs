@@ -35,6 +35,8 @@ pub struct Script {
     pub protocol_version: u16,
     /// Samples per write.
     pub batch: u32,
+    /// Never answer anything (a wrong port, or a device without our firmware).
+    pub silent: bool,
 }
 
 impl Default for Script {
@@ -48,6 +50,7 @@ impl Default for Script {
             disconnect_at_end: true,
             protocol_version: protocol::PROTOCOL_VERSION,
             batch: 10,
+            silent: false,
         }
     }
 }
@@ -264,6 +267,9 @@ fn run(
         let mut out = Vec::new();
         for HostMsg { id, cmd } in cmds {
             ledger.lock().unwrap().commands.push(cmd);
+            if script.silent {
+                continue;
+            }
             let t_us = 1000 * u64::from(seq);
             match cmd {
                 Command::GetInfo => {
