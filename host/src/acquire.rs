@@ -304,6 +304,7 @@ pub fn record<L: Read + Write>(
         next_id: 1,
         rate_window: None,
         refused: None,
+        stream_acked: false,
     };
     // The handshake bytes (with the Hello) go into the session first. The
     // decoder that found the Hello is discarded: counting starts here.
@@ -331,6 +332,12 @@ pub fn record<L: Read + Write>(
         }
         if let Some(why) = rec.refused.take() {
             break StopReason::Refused(why);
+        }
+        if !rec.stream_acked && t_start.elapsed() >= opts.handshake_timeout {
+            break StopReason::Refused(format!(
+                "no answer to StartStream within {:.1} s",
+                opts.handshake_timeout.as_secs_f64()
+            ));
         }
         let mut quit = false;
         while let Ok(c) = controls.try_recv() {
@@ -433,6 +440,8 @@ struct Rec {
     /// Host instant, device time (µs) and sample count at the start of the rate window.
     rate_window: Option<(Instant, u64, u64)>,
     refused: Option<String>,
+    /// The device acknowledged `StartStream`.
+    stream_acked: bool,
 }
 
 impl Rec {
@@ -490,6 +499,9 @@ impl Rec {
             DeviceMsg::Event(e) => self.on_event(e),
             DeviceMsg::Ack { id } => {
                 if let Some(cmd) = self.pending.remove(&id) {
+                    if matches!(cmd, Command::StartStream { .. }) {
+                        self.stream_acked = true;
+                    }
                     if !matches!(cmd, Command::StartStream { .. } | Command::StopStream) {
                         self.state.push_recent(format!("ok: {}", cmd_name(&cmd)));
                     }

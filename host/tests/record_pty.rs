@@ -286,3 +286,37 @@ fn silent_device_fails_the_handshake_clearly() {
     assert!(!out.exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn refused_stream_ends_with_the_device_reason() {
+    let dir = tmpdir("nak");
+    let dev = common::start(Script {
+        nak_stream: true,
+        disconnect_at_end: false,
+        ..Script::default()
+    });
+    let mut port = open(&dev);
+    let (_tx, rx) = mpsc::channel();
+    let stop = AtomicBool::new(false);
+    let out = dir.join("s.lxs");
+    let mut opts = options(&dev, out.clone());
+    opts.rate_hz = 123_456;
+    let outcome = acquire::record(&mut port, &opts, &rx, &stop, &mut |_| {}).unwrap();
+    dev.hang_up.store(true, Ordering::SeqCst);
+    dev.join();
+    match &outcome.reason {
+        StopReason::Refused(why) => assert!(
+            why.contains("start stream at 123456 Hz") && why.contains("sample rate not supported"),
+            "{why}"
+        ),
+        r => panic!("{r:?}"),
+    }
+    let s = read_session(&out).unwrap();
+    assert!(s.damage.clean_end);
+    assert!(s.notes.iter().any(|(_, n)| n.kind == "refused"));
+    assert!(s
+        .messages
+        .iter()
+        .any(|m| matches!(m.msg, DeviceMsg::Nak { .. })));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -37,6 +37,8 @@ pub struct Script {
     pub batch: u32,
     /// Never answer anything (a wrong port, or a device without our firmware).
     pub silent: bool,
+    /// Refuse `StartStream` with `NakReason::RateUnsupported`.
+    pub nak_stream: bool,
 }
 
 impl Default for Script {
@@ -51,6 +53,7 @@ impl Default for Script {
             protocol_version: protocol::PROTOCOL_VERSION,
             batch: 10,
             silent: false,
+            nak_stream: false,
         }
     }
 }
@@ -274,6 +277,12 @@ fn run(
             match cmd {
                 Command::GetInfo => {
                     out.extend(frame(&DeviceMsg::Hello(hello(script.protocol_version))))
+                }
+                Command::StartStream { .. } if script.nak_stream => {
+                    out.extend(frame(&DeviceMsg::Nak {
+                        id,
+                        reason: protocol::NakReason::RateUnsupported,
+                    }));
                 }
                 Command::StartStream { .. } => {
                     streaming = true;
