@@ -7,6 +7,7 @@
 
 pub mod acquire;
 pub mod csv;
+pub mod dataset;
 pub mod error;
 pub mod export;
 pub mod flash;
@@ -15,3 +16,4 @@ pub mod ports;
 pub mod pseudonym;
 pub mod record;
 pub mod session;
+pub mod spd;

@@ -1,0 +1,322 @@
+//! Emulated laxity instrument on QEMU `mps2-an386` (Cortex-M4F, 25 MHz).
+//!
+//! * Link: CMSDK APB UART0 (`0x4000_4000`), the first `-serial` of QEMU.
+//! * Clock and sample tick: SysTick on the core clock, one interrupt per tick
+//!   at [`rig::TICK_RATE_HZ`]; device time is derived from the tick count and the
+//!   SysTick current value.
+//! * Chips: the ADS131M06 and six AS5047P models of `laxity_firmware::chips`,
+//!   fed every tick by the virtual rig (knee + examiner script); the real
+//!   drivers and the real application run against them unchanged.
+//! * End: when the script is over and the transmit queue is empty, the board
+//!   prints a summary over semihosting (samples, device time spent per sample in
+//!   the simulation and in the firmware) and exits QEMU with status 0.
+//!
+//! Under `qemu -icount shift=0` one instruction takes 1 ns of device time, so
+//! the per-sample times of the summary are instruction counts (÷ 40 for the
+//! 25 MHz SysTick resolution, averaged over every sample).
+#![no_std]
+#![no_main]
+
+use core::cell::{Cell, RefCell};
+use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m::peripheral::SYST;
+use cortex_m_rt::{entry, exception};
+use cortex_m_semihosting::{debug, hprintln};
+use embedded_hal::delay::DelayNs;
+
+use laxity_firmware::chips::ads131m06::{Ads131m06Model, Drdy};
+use laxity_firmware::chips::as5047p::As5047pModel;
+use laxity_firmware::chips::rig::{self, Rig, ScriptClock};
+use laxity_firmware::chips::SimSpi;
+use laxity_firmware::drivers::ads131m06::Ads131m06;
+use laxity_firmware::drivers::as5047p::As5047pBank;
+use laxity_firmware::traits::{ByteLink, Clock};
+use laxity_firmware::App;
+
+/// Core (and SysTick) clock of the mps2-an386 (Hz).
+const CORE_HZ: u32 = 25_000_000;
+/// SysTick reload for one tick.
+const RELOAD: u32 = CORE_HZ / rig::TICK_RATE_HZ - 1;
+const _: () = assert!(RELOAD < (1 << 24), "SysTick is 24 bits");
+/// SysTick counts per µs.
+const COUNTS_PER_US: u64 = (CORE_HZ / 1_000_000) as u64;
+
+static TICKS: AtomicU32 = AtomicU32::new(0);
+static TICK_PENDING: AtomicBool = AtomicBool::new(false);
+
+#[exception]
+fn SysTick() {
+    TICKS.fetch_add(1, Ordering::Relaxed);
+    TICK_PENDING.store(true, Ordering::Release);
+}
+
+/// SysTick counts (40 ns) since boot. Re-reads the tick count around the
+/// current value so that a reload between the two reads is never mixed up.
+fn now_counts() -> u64 {
+    loop {
+        let t1 = TICKS.load(Ordering::Acquire);
+        let cvr = SYST::get_current();
+        let t2 = TICKS.load(Ordering::Acquire);
+        if t1 == t2 {
+            return t1 as u64 * (RELOAD as u64 + 1) + (RELOAD - cvr.min(RELOAD)) as u64;
+        }
+    }
+}
+
+/// An SPI device that adds the SysTick counts spent inside its transactions to
+/// `acc`: the time of the simulated chips (what SPI bus time is on hardware), so
+/// that the firmware's own cost can be told apart.
+struct TimedSpi<'a, S> {
+    inner: S,
+    acc: &'a Cell<u64>,
+}
+
+impl<S: embedded_hal::spi::ErrorType> embedded_hal::spi::ErrorType for TimedSpi<'_, S> {
+    type Error = S::Error;
+}
+
+impl<S: embedded_hal::spi::SpiDevice<u8>> embedded_hal::spi::SpiDevice<u8> for TimedSpi<'_, S> {
+    fn transaction(
+        &mut self,
+        operations: &mut [embedded_hal::spi::Operation<'_, u8>],
+    ) -> Result<(), Self::Error> {
+        let t0 = now_counts();
+        let r = self.inner.transaction(operations);
+        self.acc.set(self.acc.get() + (now_counts() - t0));
+        r
+    }
+}
+
+/// Device clock (µs since boot).
+struct SysClock;
+
+impl Clock for SysClock {
+    fn now_us(&mut self) -> u64 {
+        now_counts() / COUNTS_PER_US
+    }
+}
+
+/// Busy-wait delay on the SysTick count (40 ns resolution).
+struct SysDelay;
+
+impl DelayNs for SysDelay {
+    fn delay_ns(&mut self, ns: u32) {
+        let end = now_counts() + (ns as u64).div_ceil(40);
+        while now_counts() < end {}
+    }
+}
+
+/// CMSDK APB UART (notes/embedded.md): DATA 0x00, STATE 0x04 (b0 TXFULL, b1
+/// RXFULL), CTRL 0x08 (b0 TX_EN, b1 RX_EN), BAUDDIV 0x10 (≥ 16). One-byte
+/// buffers, non-blocking use.
+struct CmsdkUart {
+    base: usize,
+}
+
+impl CmsdkUart {
+    const UART0: usize = 0x4000_4000;
+    const DATA: usize = 0x00;
+    const STATE: usize = 0x04;
+    const CTRL: usize = 0x08;
+    const BAUDDIV: usize = 0x10;
+    const TXFULL: u32 = 1 << 0;
+    const RXFULL: u32 = 1 << 1;
+
+    /// Enable TX and RX at 25 MHz / 16 (QEMU does not rate-limit it anyway).
+    fn new(base: usize) -> Self {
+        let u = Self { base };
+        u.wr(Self::BAUDDIV, 16);
+        u.wr(Self::CTRL, 0b11);
+        u
+    }
+
+    fn rd(&self, off: usize) -> u32 {
+        // SAFETY: a device register of the CMSDK UART on this board.
+        unsafe { core::ptr::read_volatile((self.base + off) as *const u32) }
+    }
+
+    fn wr(&self, off: usize, v: u32) {
+        // SAFETY: a device register of the CMSDK UART on this board.
+        unsafe { core::ptr::write_volatile((self.base + off) as *mut u32, v) }
+    }
+}
+
+impl ByteLink for CmsdkUart {
+    fn write(&mut self, bytes: &[u8]) -> usize {
+        let mut n = 0;
+        for &b in bytes {
+            if self.rd(Self::STATE) & Self::TXFULL != 0 {
+                break;
+            }
+            self.wr(Self::DATA, b as u32);
+            n += 1;
+        }
+        n
+    }
+
+    fn read(&mut self, buf: &mut [u8]) -> usize {
+        let mut n = 0;
+        while n < buf.len() && self.rd(Self::STATE) & Self::RXFULL != 0 {
+            buf[n] = self.rd(Self::DATA) as u8;
+            n += 1;
+        }
+        n
+    }
+}
+
+extern "C" {
+    /// Top of the stack (cortex-m-rt's `link.x`): the end of RAM.
+    static _stack_start: u32;
+}
+
+/// Pattern painted below the stack at boot to measure its high-water mark.
+const PAINT: u32 = 0xA5C3_5A3C;
+/// Bytes painted below the boot stack pointer.
+const PAINT_BYTES: usize = 256 * 1024;
+
+/// Paint `PAINT_BYTES` below the current stack pointer (keeping 64 bytes of margin).
+#[inline(never)]
+fn paint_stack() {
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut p = sp - PAINT_BYTES;
+    while p < sp - 64 {
+        // SAFETY: free stack memory below the stack pointer, inside RAM.
+        unsafe { core::ptr::write_volatile(p as *mut u32, PAINT) };
+        p += 4;
+    }
+}
+
+/// Stack bytes used so far: from the top of RAM down to the lowest word that
+/// no longer holds the paint.
+fn stack_high_water() -> usize {
+    // Only the address of the linker symbol is taken.
+    let top = core::ptr::addr_of!(_stack_start) as usize;
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut p = top.min(sp) - PAINT_BYTES;
+    // SAFETY: painted RAM below the stack.
+    while p < sp && unsafe { core::ptr::read_volatile(p as *const u32) } == PAINT {
+        p += 4;
+    }
+    top - p
+}
+
+#[entry]
+fn main() -> ! {
+    paint_stack();
+    let Some(mut cp) = cortex_m::Peripherals::take() else {
+        fail("core peripherals taken twice")
+    };
+    cp.SYST.set_clock_source(SystClkSource::Core);
+    cp.SYST.set_reload(RELOAD);
+    cp.SYST.clear_current();
+    cp.SYST.enable_interrupt();
+    cp.SYST.enable_counter();
+
+    let adc_model = RefCell::new(Ads131m06Model::new());
+    let enc_models: [RefCell<As5047pModel>; 6] = [const { RefCell::new(As5047pModel::new()) }; 6];
+    let mut rig = Rig::emulated(rig::ADC_CONFIG.gain[0].factor());
+
+    let chip_counts = Cell::new(0u64);
+    let mut adc = Ads131m06::new(
+        TimedSpi {
+            inner: SimSpi::new(&adc_model),
+            acc: &chip_counts,
+        },
+        Drdy::new(&adc_model),
+        SysDelay,
+        rig::ADC_CONFIG,
+    );
+    if adc.init().is_err() {
+        fail("ADS131M06 init failed");
+    }
+    let encoders = As5047pBank::new(core::array::from_fn(|i| TimedSpi {
+        inner: SimSpi::new(&enc_models[i]),
+        acc: &chip_counts,
+    }));
+    let config = rig::app_config("mps2-an386", &rig);
+    let mut app = App::new(
+        adc,
+        encoders,
+        SysClock,
+        CmsdkUart::new(CmsdkUart::UART0),
+        config,
+    );
+
+    let mut script = ScriptClock::new();
+    let mut samples: u64 = 0;
+    let mut sim_counts: u64 = 0;
+    let mut app_counts: u64 = 0;
+    let mut ik_failures: u32 = 0;
+    let mut ik_iterations: u64 = 0;
+    let mut done = false;
+    chip_counts.set(0); // count from the first sample on (not the ADC init)
+    loop {
+        if TICK_PENDING.swap(false, Ordering::AcqRel) && !done {
+            let t0 = now_counts();
+            let t = script.script_s(t0 / COUNTS_PER_US, app.is_tared());
+            let st = rig.step(t, &adc_model, &enc_models);
+            if st.encoder_counts.is_none() {
+                ik_failures += 1;
+            }
+            ik_iterations += rig.linkage.iterations as u64;
+            let t1 = now_counts();
+            app.sample();
+            app.poll();
+            let t2 = now_counts();
+            sim_counts += t1 - t0;
+            app_counts += t2 - t1;
+            samples += 1;
+            done = script.finished(t2 / COUNTS_PER_US);
+        } else {
+            app.poll();
+            if done && app.queued_bytes() == 0 {
+                break;
+            }
+            cortex_m::asm::wfi();
+        }
+    }
+    // Per-sample device time in SysTick counts → ns (= instructions under -icount shift=0).
+    let per = |c: u64| c * 40 / samples.max(1);
+    hprintln!(
+        "mps2-an386: samples {} dropped {} ik_failures {} ik_iterations {} stack_bytes {}",
+        samples,
+        app.dropped_total(),
+        ik_failures,
+        ik_iterations,
+        stack_high_water()
+    );
+    let chips = chip_counts.get().min(app_counts);
+    hprintln!(
+        "mps2-an386: device ns per sample (= instructions under -icount shift=0): firmware (drivers + app + UART) {} | simulated chips' SPI {} | virtual knee + IK + chip feeding {}",
+        per(app_counts - chips),
+        per(chips),
+        per(sim_counts)
+    );
+    debug::exit(if ik_failures == 0 {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+fn fail(why: &str) -> ! {
+    hprintln!("mps2-an386: {}", why);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    hprintln!("mps2-an386: panic: {}", info);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
