@@ -124,3 +124,34 @@ fn no_probe_is_a_clear_one_line_error() {
         "{err}"
     );
 }
+
+/// The real firmware image, when CI has built it (`.ci/test` builds the boards
+/// before the workspace tests): the dry run's flash and RAM figures must equal
+/// `arm-none-eabi-size`'s text+data and data+bss (an independent ELF reader).
+#[test]
+fn dry_run_of_the_real_blackpill_image_matches_binutils() {
+    let elf = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../boards/stm32f411-blackpill/target/thumbv7em-none-eabihf/release/laxity-stm32f411-blackpill");
+    let size = Command::new("arm-none-eabi-size").arg(&elf).output();
+    let (true, Ok(size)) = (elf.exists(), size) else {
+        eprintln!("board image or arm-none-eabi-size not available: nothing to compare");
+        return;
+    };
+    let text = String::from_utf8_lossy(&size.stdout);
+    let nums: Vec<u64> = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .take(3)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let (code, out, err) = flash(&["--dry-run"], &elf);
+    assert_eq!(code, 0, "{err}");
+    let want_flash = format!("{} bytes of flash", nums[0] + nums[1]);
+    let want_ram = format!("{} bytes of RAM", nums[1] + nums[2]);
+    assert!(
+        out.contains(&want_flash) && out.contains(&want_ram),
+        "{out} vs {want_flash}, {want_ram}"
+    );
+}
