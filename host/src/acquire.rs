@@ -48,8 +48,8 @@ pub struct RecordOptions {
     pub handshake_timeout: Duration,
 }
 
-/// An operator command for the device.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// An operator command for the device (or, for `Note`, for the session file).
+#[derive(Debug, Clone, PartialEq)]
 pub enum Control {
     /// Zero the load cell.
     Tare,
@@ -59,20 +59,29 @@ pub enum Control {
     StopTest,
     /// Stop recording.
     Quit,
+    /// Store an operator note in the session (a `note` chunk, kind `operator`).
+    Note(String),
 }
 
 impl Control {
-    /// Parse a typed command: `tare`, `start <TEST> <FLEXION_DEG>`, `stop`, `quit`
-    /// (or `t`, `s`, `x`, `q`). Returns a one-line hint on bad input.
+    /// Parse a typed command: `tare`, `start <TEST> <FLEXION_DEG>`, `stop`,
+    /// `note <TEXT>`, `quit` (or `t`, `s`, `x`, `n`, `q`). Returns a one-line hint on bad input.
     pub fn parse(line: &str) -> std::result::Result<Control, String> {
         let mut w = line.split_whitespace();
         let cmd = w.next().unwrap_or("");
-        let hint =
-            "commands: tare | start <TEST> <FLEXION_DEG> (e.g. `start AP+ 30`) | stop | quit";
+        let hint = "commands: tare | start <TEST> <FLEXION_DEG> (e.g. `start AP+ 30`) | stop | note <TEXT> | quit";
         match cmd.to_ascii_lowercase().as_str() {
             "tare" | "t" => Ok(Control::Tare),
             "stop" | "x" => Ok(Control::StopTest),
             "quit" | "q" | "exit" => Ok(Control::Quit),
+            "note" | "n" => {
+                let text = line.trim_start()[cmd.len()..].trim();
+                if text.is_empty() {
+                    Err(format!("empty note; {hint}"))
+                } else {
+                    Ok(Control::Note(text.to_owned()))
+                }
+            }
             "start" | "s" => {
                 let label = w.next().ok_or_else(|| hint.to_string())?;
                 let kind = TestKind::parse(label)
@@ -223,6 +232,7 @@ pub fn handshake<L: Read + Write>(
     link: &mut L,
     port_name: &str,
     timeout: Duration,
+    stop: &AtomicBool,
 ) -> Result<(Hello, Vec<u8>, Vec<u8>)> {
     let t0 = Instant::now();
     let mut rx = Vec::new();
@@ -231,6 +241,11 @@ pub fn handshake<L: Read + Write>(
     let mut buf = [0u8; 4096];
     let mut last_ask: Option<Instant> = None;
     loop {
+        if stop.load(Ordering::Relaxed) {
+            return Err(Error::new(format!(
+                "{port_name}: interrupted during the handshake; no session was written"
+            )));
+        }
         if last_ask.is_none_or(|t| t.elapsed() >= Duration::from_millis(500)) {
             let f = frame_cmd(0, Command::GetInfo);
             write_link(link, &f)
@@ -288,7 +303,7 @@ pub fn record<L: Read + Write>(
     stop: &AtomicBool,
     view: &mut dyn FnMut(&LiveState),
 ) -> Result<Outcome> {
-    let (hello, rx0, tx0) = handshake(link, &opts.port_name, opts.handshake_timeout)?;
+    let (hello, rx0, tx0) = handshake(link, &opts.port_name, opts.handshake_timeout, stop)?;
     let device = DeviceInfo::from_hello(&hello);
     let mut header = opts.header.clone();
     header.device = Some(device.clone());
@@ -349,6 +364,11 @@ pub fn record<L: Read + Write>(
                 Control::Tare => Command::Tare,
                 Control::StartTest(kind, flexion_deg) => Command::StartTest { kind, flexion_deg },
                 Control::StopTest => Command::StopTest,
+                Control::Note(text) => {
+                    w.note("operator", &text)?;
+                    rec.state.push_recent(format!("note: {text}"));
+                    continue;
+                }
             };
             // A write failure shows up as a closed link on the next read.
             if rec.send(link, &mut w, cmd).is_err() {

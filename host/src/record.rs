@@ -134,6 +134,7 @@ Record a session from the instrument. Type commands and Enter while recording:
   tare                       zero the load cell
   start <TEST> <FLEXION_DEG> start a labelled test, e.g. `start AP+ 30`, `start lachman 20`
   stop                       stop the active test
+  note <TEXT>                store an operator note in the session
   quit                       stop recording (Ctrl-C does the same)
 Defaults: --baud 921600, --rate 1000, --stall-timeout 5, --handshake-timeout 3,
 --key-file $XDG_CONFIG_HOME/laxity/subject.key (created on first use).";
@@ -442,5 +443,10 @@ mod tests {
             .unwrap_err()
             .contains("bad flexion"));
         assert!(Control::parse("dance").is_err());
+        assert_eq!(
+            Control::parse("note  knee slipped, re-strapped "),
+            Ok(Control::Note("knee slipped, re-strapped".into()))
+        );
+        assert!(Control::parse("note").is_err());
     }
 }

@@ -75,6 +75,7 @@ fn typed_commands_label_a_test_and_ctrl_c_stops_cleanly() {
     let n0 = dev.sent.load(Ordering::SeqCst);
     wait_sent(n0 + 300, &mut child);
     writeln!(stdin, "stop").unwrap();
+    writeln!(stdin, "note knee re-strapped").unwrap();
     let n1 = dev.sent.load(Ordering::SeqCst);
     wait_sent(n1 + 100, &mut child);
     // Ctrl-C.
@@ -100,6 +101,10 @@ fn typed_commands_label_a_test_and_ctrl_c_stops_cleanly() {
     assert!(s.damage.clean_end);
     assert_eq!(s.header.condition, "acl_deficient");
     assert_eq!(s.header.notes, "cli test");
+    assert!(s
+        .notes
+        .iter()
+        .any(|(_, n)| n.kind == "operator" && n.text == "knee re-strapped"));
     assert_eq!(s.header.subject_pseudonym.len(), 64);
     assert!(!std::fs::read_to_string(&out)
         .unwrap_or_default()
