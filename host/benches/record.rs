@@ -151,6 +151,10 @@ fn main() {
         disk,
         secs,
     );
+    println!(
+        "  longest wait of received data before reaching the file: {:.1} ms (bound 100 ms)",
+        outcome.state.max_flush_delay.as_secs_f64() * 1e3
+    );
     println!("  (the pty and the fake device share the 2 cores with the recorder: a lower bound)");
     std::fs::remove_dir_all(&dir).unwrap();
 }

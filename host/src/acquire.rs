@@ -164,6 +164,8 @@ pub struct LiveState {
     pub stalls: u64,
     /// Session bytes written so far.
     pub session_bytes: u64,
+    /// Longest time received data waited in memory before reaching the file.
+    pub max_flush_delay: Duration,
 }
 
 impl LiveState {
@@ -410,6 +412,7 @@ pub fn record<L: Read + Write>(
         if last_view.elapsed() >= Duration::from_millis(200) {
             rec.state.elapsed = t_start.elapsed();
             rec.state.session_bytes = w.bytes_written();
+            rec.state.max_flush_delay = w.max_flush_delay();
             view(&rec.state);
             last_view = Instant::now();
         }
@@ -438,6 +441,7 @@ pub fn record<L: Read + Write>(
         w.note(kind, &text)?;
     }
     rec.state.elapsed = t_start.elapsed();
+    rec.state.max_flush_delay = w.max_flush_delay();
     let path = w.finish(&text)?;
     if let Ok(m) = std::fs::metadata(&path) {
         rec.state.session_bytes = m.len();

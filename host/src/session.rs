@@ -43,8 +43,17 @@ pub const MAX_CHUNK_LEN: u32 = 1024 * 1024;
 /// The writer starts a new chunk when its buffer reaches this many bytes.
 pub const WRITER_CHUNK_LEN: usize = 64 * 1024;
 
-/// The writer writes buffered data out at least this often (when ticked).
+/// Upper bound on how long received data waits in memory before it is written,
+/// provided the writer is ticked at least every [`TICK_MAX`].
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(100);
+
+/// The longest a recorder may go between [`SessionWriter::tick`] calls for the
+/// [`FLUSH_INTERVAL`] bound to hold (the recorder ticks every 20 ms).
+pub const TICK_MAX: Duration = Duration::from_millis(20);
+
+/// Buffered data is written once its oldest byte is this old, so that with a
+/// tick every [`TICK_MAX`] nothing waits longer than [`FLUSH_INTERVAL`].
+const FLUSH_AFTER: Duration = Duration::from_millis(100 - 20);
 
 /// First 4 bytes of every chunk (lets a reader resynchronise after corruption).
 pub const CHUNK_MAGIC: [u8; 4] = *b"LXCK";
@@ -242,6 +251,7 @@ pub struct SessionWriter {
     manual_us: u64,
     bytes_written: u64,
     chunks_written: u64,
+    max_delay_us: u64,
 }
 
 impl SessionWriter {
@@ -288,6 +298,7 @@ impl SessionWriter {
             manual_us: 0,
             bytes_written: buf.len() as u64,
             chunks_written: 0,
+            max_delay_us: 0,
         })
     }
 
@@ -318,6 +329,12 @@ impl SessionWriter {
     /// Chunks written to the file so far.
     pub fn chunks_written(&self) -> u64 {
         self.chunks_written
+    }
+
+    /// The longest any data waited in memory before being written, so far
+    /// (writer clock): the measured side of the [`FLUSH_INTERVAL`] bound.
+    pub fn max_flush_delay(&self) -> Duration {
+        Duration::from_micros(self.max_delay_us)
     }
 
     fn now_us(&self) -> u64 {
@@ -392,12 +409,13 @@ impl SessionWriter {
         }
     }
 
-    /// Write buffered data if the oldest of it is at least [`FLUSH_INTERVAL`] old
+    /// Write buffered data if the oldest of it is 80 ms old (so it never waits
+    /// more than [`FLUSH_INTERVAL`] when ticked every [`TICK_MAX`])
     /// on the writer's clock (wall clock, or the manual clock's data time).
     /// Call this at least every 50 ms while recording.
     pub fn tick(&mut self) -> Result<()> {
         match self.oldest_us {
-            Some(t) if self.now_us().saturating_sub(t) >= FLUSH_INTERVAL.as_micros() as u64 => {
+            Some(t) if self.now_us().saturating_sub(t) >= FLUSH_AFTER.as_micros() as u64 => {
                 self.flush()
             }
             _ => Ok(()),
@@ -445,6 +463,9 @@ impl SessionWriter {
                 .map_err(|e| Error::file(&self.path, format!("cannot write: {e}")))?;
             self.bytes_written += self.out.len() as u64;
             self.out.clear();
+            if let Some(t) = self.oldest_us {
+                self.max_delay_us = self.max_delay_us.max(self.now_us().saturating_sub(t));
+            }
         }
         self.oldest_us = None;
         Ok(())
@@ -1073,6 +1094,37 @@ mod tests {
         assert_eq!(s.damage.samples.lost, 1);
         assert!(!s.damage.clean_end);
         std::fs::remove_file(&p).unwrap();
+    }
+
+    /// With a tick at least every TICK_MAX (data arriving or not), no byte waits
+    /// longer than FLUSH_INTERVAL; checked on the manual clock over random arrivals.
+    #[test]
+    fn flush_bound_holds_when_ticked() {
+        use proptest::prelude::*;
+        let tick = TICK_MAX.as_micros() as u64;
+        proptest!(ProptestConfig::with_cases(64), |(steps in proptest::collection::vec((1..=tick, any::<bool>()), 1..400))| {
+            let p = tmp(&format!("bound-{}", steps.len()));
+            let mut w = SessionWriter::create(&p, &header()).unwrap().with_manual_clock();
+            let mut t = 0u64;
+            for (i, (dt, data)) in steps.iter().enumerate() {
+                t += dt;
+                w.set_time_us(t);
+                if *data {
+                    w.append_msg(&sample(i as u32)).unwrap();
+                } else {
+                    w.tick().unwrap();
+                }
+            }
+            for _ in 0..6 {
+                t += tick;
+                w.set_time_us(t);
+                w.tick().unwrap();
+            }
+            let d = w.max_flush_delay();
+            drop(w);
+            std::fs::remove_file(&p).unwrap();
+            prop_assert!(d <= FLUSH_INTERVAL, "{:?}", d);
+        });
     }
 
     #[test]

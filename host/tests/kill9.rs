@@ -87,8 +87,10 @@ fn kill9_after_a_pause_keeps_every_sample() {
         assert!(t.elapsed() < Duration::from_secs(60), "data never flushed");
         std::thread::sleep(Duration::from_millis(5));
     }
+    let held = dev.held_at.lock().unwrap().expect("device held");
     eprintln!(
-        "flushed within {:.0} ms of the device pausing",
+        "all 2000 samples on disk {:.0} ms after the device's last byte ({:.0} ms after the pty was seen empty)",
+        held.elapsed().as_secs_f64() * 1e3,
         t_drained.elapsed().as_secs_f64() * 1e3
     );
     child.kill().unwrap(); // SIGKILL

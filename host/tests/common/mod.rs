@@ -87,6 +87,8 @@ pub struct Device {
     pub hang_up: Arc<AtomicBool>,
     /// Raised while the device is holding (paused at `hold_after`) and the slave's input queue is empty.
     pub drained: Arc<AtomicBool>,
+    /// When the device wrote its last byte before holding.
+    pub held_at: Arc<Mutex<Option<Instant>>>,
     thread: Option<std::thread::JoinHandle<()>>,
     /// The slave end kept open by the test so the pty stays valid; also used to
     /// see how many bytes are still waiting to be read by the recorder.
@@ -157,6 +159,8 @@ pub fn start(script: Script) -> Device {
     let resume = Arc::new(AtomicBool::new(false));
     let hang_up = Arc::new(AtomicBool::new(false));
     let drained = Arc::new(AtomicBool::new(false));
+    let held_at = Arc::new(Mutex::new(None));
+    let ha2 = held_at.clone();
     let (l2, s2, d2, r2, h2, dr2, sl2) = (
         ledger.clone(),
         sent.clone(),
@@ -167,7 +171,7 @@ pub fn start(script: Script) -> Device {
         slave.clone(),
     );
     let thread = std::thread::spawn(move || {
-        run(&mut master, &script, &l2, &s2, &r2, &h2, &dr2, &sl2);
+        run(&mut master, &script, &l2, &s2, &r2, &h2, &dr2, &sl2, &ha2);
         // Let the recorder read everything before hanging up: a pty hangup
         // discards input not yet read.
         if script.disconnect_at_end {
@@ -192,6 +196,7 @@ pub fn start(script: Script) -> Device {
         resume,
         hang_up,
         drained,
+        held_at,
         thread: Some(thread),
         _slave: slave,
     }
@@ -247,6 +252,7 @@ fn run(
     hang_up: &AtomicBool,
     drained: &AtomicBool,
     slave: &Mutex<TTYPort>,
+    held_at: &Mutex<Option<Instant>>,
 ) {
     let mut dec = Decoder::<HostMsg>::new();
     let mut streaming = false;
@@ -358,6 +364,7 @@ fn run(
                         std::thread::sleep(d);
                     }
                     if hold {
+                        *held_at.lock().unwrap() = Some(Instant::now());
                         wait_drained(slave);
                         drained.store(true, Ordering::SeqCst);
                         while !resume.load(Ordering::Relaxed) && !hang_up.load(Ordering::Relaxed) {
