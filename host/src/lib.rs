@@ -5,6 +5,15 @@
 //! one subcommand to one module.
 #![deny(missing_docs)]
 
+pub mod acquire;
+pub mod csv;
 pub mod dataset;
 pub mod error;
+pub mod export;
+pub mod flash;
+pub mod inspect;
+pub mod ports;
+pub mod pseudonym;
+pub mod record;
+pub mod session;
 pub mod spd;
