@@ -477,20 +477,7 @@ impl Knee {
     pub fn load_at(&mut self, displacement: &Vec6) -> Result<Vec6, KneeError> {
         let mut u = [0.0; DOF];
         for i in 0..DOF {
-            let x = displacement[i] - self.neutral_pose[i];
-            if !x.is_finite() {
-                return Err(KneeError::BeyondLimit(i));
-            }
-            let ax = self.response.axes[i];
-            u[i] = match &self.hysteresis {
-                None => ax.inverse(x).ok_or(KneeError::BeyondLimit(i))?,
-                Some(h) => {
-                    // u − hη = φ⁻¹(x) with |η| ≤ 1 brackets the root.
-                    let a = h.amplitude[i];
-                    let v = ax.inverse(x).ok_or(KneeError::BeyondLimit(i))?;
-                    solve_increasing(|w| self.psi(i, w) - x, v - a, v + a)
-                }
-            };
+            u[i] = self.linear_for(i, displacement[i] - self.neutral_pose[i])?;
         }
         let mut df = cholesky_solve(&self.chol, &u);
         for i in 0..DOF {
@@ -498,6 +485,53 @@ impl Knee {
         }
         self.commit(&u);
         Ok(df)
+    }
+}
+
+impl Knee {
+    /// Linear displacement `uᵢ` that puts axis `i` at `x` (relative to the
+    /// neutral pose), given the hysteresis state.
+    fn linear_for(&self, i: usize, x: f64) -> Result<f64, KneeError> {
+        if !x.is_finite() {
+            return Err(KneeError::BeyondLimit(i));
+        }
+        let ax = self.response.axes[i];
+        match &self.hysteresis {
+            None => ax.inverse(x).ok_or(KneeError::BeyondLimit(i)),
+            Some(h) => {
+                let a = h.amplitude[i];
+                let v = ax.inverse(x).ok_or(KneeError::BeyondLimit(i))?;
+                Ok(solve_increasing(|w| self.psi(i, w) - x, v - a, v + a))
+            }
+        }
+    }
+
+    /// Mixed control, as a robot runs a clinical test at a fixed flexion
+    /// angle: the loads of every axis but `held` are imposed (`load[held]` is
+    /// ignored), and axis `held` is held at the displacement `held_value` (mm
+    /// or rad). Returns the displacement and the full load, whose `held`
+    /// component is the reaction the rig must supply. The pair satisfies the
+    /// model exactly (`X − X0 = ψ(C (F − F0))`). Advances the hysteresis state.
+    pub fn displacement_with_held(
+        &mut self,
+        load: &Vec6,
+        held: usize,
+        held_value: f64,
+    ) -> Result<(Vec6, Vec6), KneeError> {
+        if held >= DOF {
+            return Err(KneeError::BadParameter(held));
+        }
+        let uh = self.linear_for(held, held_value - self.neutral_pose[held])?;
+        let mut f = *load;
+        let mut rest = 0.0;
+        for j in 0..DOF {
+            if j != held {
+                rest += self.compliance[held][j] * (f[j] - self.neutral_load[j]);
+            }
+        }
+        f[held] = self.neutral_load[held] + (uh - rest) / self.compliance[held][held];
+        let x = self.displacement_under(&f);
+        Ok((x, f))
     }
 }
 
@@ -698,6 +732,24 @@ mod tests {
         let back = b.load_at(&x).unwrap();
         for i in 0..DOF {
             assert!((back[i] - f[i]).abs() < 1e-6, "{i}: {back:?}");
+        }
+    }
+
+    #[test]
+    fn held_axis_stays_put_and_load_is_consistent() {
+        let c = expand_upper(&C30, 1e-5);
+        let mut x0 = [0.0; DOF];
+        x0[5] = -0.5;
+        let mut k = Knee::new(c, x0, [0.0; DOF]).unwrap();
+        let (x, f) = k
+            .displacement_with_held(&[100.0, 0.0, 0.0, 0.0, 0.0, 0.0], 5, -0.5)
+            .unwrap();
+        assert!((x[5] + 0.5).abs() < 1e-15);
+        assert_eq!(f[0], 100.0);
+        assert!(f[5] != 0.0, "the rig must react on FE");
+        let cf = mat_vec(&c, &f);
+        for i in 0..DOF {
+            assert!((x[i] - x0[i] - cf[i]).abs() < 1e-12);
         }
     }
 
