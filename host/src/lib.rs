@@ -15,4 +15,6 @@ pub mod ports;
 pub mod pseudonym;
 pub mod record;
 pub mod session;
+pub mod simulate;
 pub mod spd;
+pub mod specimen;

@@ -33,6 +33,11 @@ const COMMANDS: &[Entry] = &[
         laxity_host::export::cmd_export,
     ),
     (
+        "simulate",
+        "simulate the thesis protocols on a virtual knee (session or CSV)",
+        laxity_host::simulate::cli::cmd,
+    ),
+    (
         "import",
         "turn a plain CSV of another rig into a session",
         laxity_host::export::cmd_import,

@@ -1,0 +1,442 @@
+//! The test protocols of the thesis rig (Ch. 5.2.3), run on a virtual knee.
+//!
+//! **Position control, single DoF** ([`position_test`]): starting from the
+//! neutral pose, the controlled coordinate is ramped in the positive or
+//! negative direction while the five others are held at neutral (a robot's
+//! constrained single-DoF test); the loads follow from the knee. The direction
+//! is reversed on the first sample that meets one of the thesis's conditions,
+//! checked in this order on the *measured* signals:
+//! 1. ultimate pose: the controlled coordinate reaches ±10 mm (AP, ML), ±5 mm
+//!    (PD), ±10° (AA, IE; also FE, our choice). The command is clamped at the
+//!    limit, so the pose never exceeds it;
+//! 2. ultimate load: the measured load on the controlled axis reaches the
+//!    condition's limit: 200 N / 20 N·m intact, reduced after ligament cuts as
+//!    in the thesis (first cut 180 N / 18 N·m: `acl_deficient`; second cut
+//!    144 N / 14 N·m: `acl_pcl_deficient`);
+//! 3. ultimate slope: from 2 s after the start of the motion, the least-squares
+//!    slope of the controlled load against the controlled displacement over the
+//!    previous second differs by more than 20 % from the "linear" slope, taken
+//!    as the slope of the first monitored window (1 s to 2 s). *Our addition:*
+//!    the comparison is armed only when the reference slope times the travel of
+//!    one window is at least [`SLOPE_ARM_RESOLUTIONS`] load-cell resolutions;
+//!    below that a one-second window cannot resolve a 20 % change and the
+//!    criterion would fire on quantisation noise alone.
+//!
+//! After the reversal the coordinate returns to neutral at the same speed.
+//! Speeds: 0.33 mm/s, 0.10 mm/s for PD, 0.33°/s for rotations (the thesis's
+//! "0.33 mm/s (or 0.33°/sec)"), i.e. 0.33 · π/180 = 5.76e-3 rad/s.
+//!
+//! **Force control** ([`force_test`]): the loads of five axes are imposed by a
+//! piecewise-linear profile and flexion is held (the rig supplies the FE
+//! reaction moment, which is recorded). Lachman: A-P force 0 → +100 N → −100 N
+//! → 0 at 20 N/s. Pivot shift: A-A and I-E moments together 0 → +10 N·m → −10
+//! N·m → 0 at 2 N·m/s; with a varying moment ratio, four lobes (+,+), (+,−),
+//! (−,+), (−,−) so that both moment columns are excited. Reversals happen at
+//! the target loads and are recorded as such. (Rates are ours: the thesis does
+//! not give them.)
+
+// Index loops over the six axes read like the formulas.
+#![allow(clippy::needless_range_loop)]
+
+use crate::specimen::{Rng, SensorModel};
+use laxity_shared::knee::{Knee, KneeError, LoadKeyframe, LoadProfile};
+use laxity_shared::units::{deg_to_rad, Axis, Direction, KnownCondition, TestKind, Vec6};
+
+/// Position-control speed of translations except PD (mm/s).
+pub const SPEED_TRANSLATION_MM_S: f64 = 0.33;
+/// Position-control speed of PD (mm/s).
+pub const SPEED_PD_MM_S: f64 = 0.10;
+/// Position-control speed of rotations (deg/s; stored as rad/s).
+pub const SPEED_ROTATION_DEG_S: f64 = 0.33;
+/// Time after the start of the motion when the ultimate-slope monitor starts (s).
+pub const SLOPE_START_S: f64 = 2.0;
+/// Length of the slope window (s).
+pub const SLOPE_WINDOW_S: f64 = 1.0;
+/// Relative slope change that reverses the motion.
+pub const SLOPE_TOLERANCE: f64 = 0.20;
+/// The slope monitor is armed only if one window's load change is at least
+/// this many load-cell resolutions (see the module docs).
+pub const SLOPE_ARM_RESOLUTIONS: f64 = 10.0;
+/// Lachman force amplitude (N) and rate (N/s).
+pub const LACHMAN_N: f64 = 100.0;
+/// Lachman force rate (N/s).
+pub const LACHMAN_RATE_N_S: f64 = 20.0;
+/// Pivot-shift moment amplitude per axis (N·mm = 10 N·m).
+pub const PIVOT_NMM: f64 = 10_000.0;
+/// Pivot-shift moment rate (N·mm/s = 2 N·m/s).
+pub const PIVOT_RATE_NMM_S: f64 = 2_000.0;
+
+/// Ultimate pose of a position-control test on `axis` (mm or rad).
+pub fn pose_limit(axis: Axis) -> f64 {
+    match axis {
+        Axis::AP | Axis::ML => 10.0,
+        Axis::PD => 5.0,
+        Axis::AA | Axis::IE | Axis::FE => deg_to_rad(10.0),
+    }
+}
+
+/// Speed of a position-control test on `axis` (mm/s or rad/s).
+pub fn speed(axis: Axis) -> f64 {
+    match axis {
+        Axis::PD => SPEED_PD_MM_S,
+        a if a.is_translation() => SPEED_TRANSLATION_MM_S,
+        _ => deg_to_rad(SPEED_ROTATION_DEG_S),
+    }
+}
+
+/// Ultimate load on `axis` (N or N·mm) for a condition: 200 N / 20 N·m,
+/// reduced after the thesis's sequential cuts (ACL: 180 N / 18 N·m; ACL+PCL:
+/// 144 N / 14 N·m). Unknown conditions get the intact limits.
+pub fn load_limit(axis: Axis, condition: &str) -> f64 {
+    let (f, m) = match KnownCondition::parse(condition) {
+        Some(KnownCondition::AclDeficient) => (180.0, 18_000.0),
+        Some(KnownCondition::AclPclDeficient) => (144.0, 14_000.0),
+        _ => (
+            f64::from(laxity_shared::units::HARD_CAP_FORCE_N),
+            f64::from(laxity_shared::units::HARD_CAP_MOMENT_NMM),
+        ),
+    };
+    if axis.is_translation() {
+        f
+    } else {
+        m
+    }
+}
+
+/// Why a test changed direction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ReversalReason {
+    /// The controlled coordinate reached the ultimate pose (mm or rad).
+    UltimatePose {
+        /// The limit reached.
+        limit: f64,
+    },
+    /// The measured controlled load reached the ultimate load.
+    UltimateLoad {
+        /// Measured load (N or N·mm).
+        load: f64,
+        /// The limit (N or N·mm).
+        limit: f64,
+    },
+    /// The incremental slope differed from linear by more than 20 %.
+    UltimateSlope {
+        /// Slope over the last window (N/mm or N·mm/rad).
+        slope: f64,
+        /// Reference ("linear") slope.
+        reference: f64,
+    },
+    /// A force-control test reached its target load.
+    TargetLoad,
+}
+
+impl ReversalReason {
+    /// Short name: `ultimate_pose`, `ultimate_load`, `ultimate_slope`, `target_load`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ReversalReason::UltimatePose { .. } => "ultimate_pose",
+            ReversalReason::UltimateLoad { .. } => "ultimate_load",
+            ReversalReason::UltimateSlope { .. } => "ultimate_slope",
+            ReversalReason::TargetLoad => "target_load",
+        }
+    }
+}
+
+/// One reversal of a test.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reversal {
+    /// The test.
+    pub kind: TestKind,
+    /// Flexion angle (deg).
+    pub flexion_deg: f64,
+    /// Index of the sample (within the test) at which it reversed.
+    pub sample: usize,
+    /// Time of that sample (s, session time).
+    pub time_s: f64,
+    /// Why.
+    pub reason: ReversalReason,
+    /// Measured controlled displacement at the reversal (mm or rad; force tests: AP or AA).
+    pub displacement: f64,
+}
+
+/// Samples of one test (or of a neutral segment).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    /// Session time of each sample (s).
+    pub time_s: Vec<f64>,
+    /// Measured loads (N, N·mm).
+    pub load: Vec<Vec6>,
+    /// Measured displacements (mm, rad).
+    pub displacement: Vec<Vec6>,
+}
+
+impl Trace {
+    fn push(&mut self, t: f64, f: Vec6, x: Vec6) {
+        self.time_s.push(t);
+        self.load.push(f);
+        self.displacement.push(x);
+    }
+}
+
+/// What a protocol step needs: the rig's clock, sensors and randomness.
+pub struct Rig<'a> {
+    /// The knee under test.
+    pub knee: &'a mut Knee,
+    /// Sensors.
+    pub sensor: &'a SensorModel,
+    /// Noise source.
+    pub rng: &'a mut Rng,
+    /// Sample rate (Hz).
+    pub rate_hz: f64,
+    /// Index of the next sample of the session (time = index / rate).
+    pub next_sample: u64,
+    /// Condition (for the load limits).
+    pub condition: &'a str,
+}
+
+impl Rig<'_> {
+    fn now(&self) -> f64 {
+        self.next_sample as f64 / self.rate_hz
+    }
+
+    /// Record one position-controlled sample at the true pose `x`.
+    fn sample_at_pose(&mut self, trace: &mut Trace, x: &Vec6) -> Result<(Vec6, Vec6), KneeError> {
+        let f = self.knee.load_at(x)?;
+        let fm = self.sensor.measure_load(&f, self.rng);
+        let xm = self.sensor.measure_displacement(x, self.rng);
+        let t = self.now();
+        self.next_sample += 1;
+        trace.push(t, fm, xm);
+        Ok((fm, xm))
+    }
+
+    /// Hold the neutral pose for `seconds` (position control).
+    pub fn hold_neutral(&mut self, seconds: f64) -> Result<Trace, KneeError> {
+        let n = (seconds * self.rate_hz).round() as usize;
+        let x0 = self.knee.neutral_pose;
+        let mut tr = Trace::default();
+        for _ in 0..n {
+            self.sample_at_pose(&mut tr, &x0)?;
+        }
+        Ok(tr)
+    }
+}
+
+/// Least-squares slope of `y` on `x`, `None` if `x` does not vary.
+fn ls_slope(x: &[f64], y: &[f64]) -> Option<f64> {
+    let n = x.len() as f64;
+    if x.len() < 2 {
+        return None;
+    }
+    let mx = x.iter().sum::<f64>() / n;
+    let my = y.iter().sum::<f64>() / n;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx) * (a - mx);
+    }
+    if sxx > 0.0 {
+        Some(sxy / sxx)
+    } else {
+        None
+    }
+}
+
+/// A single-DoF position-control test: `pre_hold_s` at neutral, ramp out until
+/// a reversal condition, ramp back to neutral. Returns the trace and the reversal.
+pub fn position_test(
+    rig: &mut Rig<'_>,
+    axis: Axis,
+    direction: Direction,
+    flexion_deg: f64,
+    pre_hold_s: f64,
+) -> Result<(Trace, Reversal), KneeError> {
+    let kind = TestKind::SingleDof { axis, direction };
+    let i = axis.index();
+    let x0 = rig.knee.neutral_pose;
+    let v = speed(axis);
+    let dt = 1.0 / rig.rate_hz;
+    let plim = pose_limit(axis);
+    let llim = load_limit(axis, rig.condition);
+    let sign = direction.sign();
+    let mut tr = Trace::default();
+    let n_pre = (pre_hold_s * rig.rate_hz).round() as usize;
+    for _ in 0..n_pre {
+        rig.sample_at_pose(&mut tr, &x0)?;
+    }
+    let n_win = ((SLOPE_WINDOW_S * rig.rate_hz).round() as usize).max(2);
+    let n_start = (SLOPE_START_S * rig.rate_hz).round() as usize;
+    let res = rig.sensor.load_resolution[i];
+    let mut reference: Option<Option<f64>> = None; // None: not yet; Some(None): disarmed
+    let mut ctrl_x: Vec<f64> = Vec::new();
+    let mut ctrl_f: Vec<f64> = Vec::new();
+    let mut k: u64 = 0;
+    let reversal = loop {
+        k += 1;
+        let s = (v * k as f64 * dt).min(plim);
+        let mut x = x0;
+        x[i] = x0[i] + sign * s;
+        let (fm, xm) = rig.sample_at_pose(&mut tr, &x)?;
+        let idx = tr.time_s.len() - 1;
+        let t = tr.time_s[idx];
+        // Controlled signals in the direction of motion.
+        ctrl_x.push(sign * (xm[i] - x0[i]));
+        ctrl_f.push(sign * fm[i]);
+        let rev = |reason| Reversal {
+            kind,
+            flexion_deg,
+            sample: idx,
+            time_s: t,
+            reason,
+            displacement: xm[i],
+        };
+        if s >= plim {
+            break rev(ReversalReason::UltimatePose { limit: sign * plim });
+        }
+        if fm[i].abs() >= llim {
+            break rev(ReversalReason::UltimateLoad {
+                load: fm[i],
+                limit: llim,
+            });
+        }
+        let m = ctrl_x.len();
+        if m >= n_start && m >= n_win {
+            let w = m - n_win..m;
+            let slope = ls_slope(&ctrl_x[w.clone()], &ctrl_f[w]);
+            match reference {
+                None => {
+                    let armed = slope.filter(|r| {
+                        *r != 0.0 && r.abs() * v * SLOPE_WINDOW_S >= SLOPE_ARM_RESOLUTIONS * res
+                    });
+                    reference = Some(armed);
+                }
+                Some(Some(r)) => {
+                    if let Some(sl) = slope {
+                        if ((sl - r) / r).abs() > SLOPE_TOLERANCE {
+                            break rev(ReversalReason::UltimateSlope {
+                                slope: sl,
+                                reference: r,
+                            });
+                        }
+                    }
+                }
+                Some(None) => {}
+            }
+        }
+    };
+    // Return to neutral at the same speed, from the commanded travel.
+    let mut back = (v * k as f64 * dt).min(plim);
+    loop {
+        back -= v * dt;
+        let mut x = x0;
+        if back > 0.0 {
+            x[i] = x0[i] + sign * back;
+        }
+        rig.sample_at_pose(&mut tr, &x)?;
+        if back <= 0.0 {
+            break;
+        }
+    }
+    Ok((tr, reversal))
+}
+
+/// The profile of a force-control test (times from the start of the motion)
+/// and the reversal times (target loads).
+pub fn clinical_profile(kind: TestKind, varying_ratio: bool) -> (Vec<LoadKeyframe>, Vec<f64>) {
+    let key = |t: f64, f: [f64; 3]| LoadKeyframe {
+        t_s: t,
+        load: [f[0], 0.0, 0.0, f[1], f[2], 0.0],
+    };
+    match kind {
+        TestKind::Lachman => {
+            let a = LACHMAN_N;
+            let t1 = a / LACHMAN_RATE_N_S;
+            (
+                vec![
+                    key(0.0, [0.0; 3]),
+                    key(t1, [a, 0.0, 0.0]),
+                    key(3.0 * t1, [-a, 0.0, 0.0]),
+                    key(4.0 * t1, [0.0; 3]),
+                ],
+                vec![t1, 3.0 * t1],
+            )
+        }
+        _ => {
+            let m = PIVOT_NMM;
+            let t1 = m / PIVOT_RATE_NMM_S;
+            if varying_ratio {
+                let mut k = vec![key(0.0, [0.0; 3])];
+                let mut rev = Vec::new();
+                let mut t = 0.0;
+                for (a, b) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                    t += t1;
+                    k.push(key(t, [0.0, a * m, b * m]));
+                    rev.push(t);
+                    t += t1;
+                    k.push(key(t, [0.0; 3]));
+                }
+                (k, rev)
+            } else {
+                (
+                    vec![
+                        key(0.0, [0.0; 3]),
+                        key(t1, [0.0, m, m]),
+                        key(3.0 * t1, [0.0, -m, -m]),
+                        key(4.0 * t1, [0.0; 3]),
+                    ],
+                    vec![t1, 3.0 * t1],
+                )
+            }
+        }
+    }
+}
+
+/// A force-control clinical test (Lachman or pivot shift) with flexion held.
+pub fn force_test(
+    rig: &mut Rig<'_>,
+    kind: TestKind,
+    flexion_deg: f64,
+    pre_hold_s: f64,
+    varying_ratio: bool,
+) -> Result<(Trace, Vec<Reversal>), KneeError> {
+    let (keys, rev_t) = clinical_profile(kind, varying_ratio);
+    let profile = LoadProfile { keyframes: &keys };
+    let fe = Axis::FE.index();
+    let held = rig.knee.neutral_pose[fe];
+    let mut tr = Trace::default();
+    let n_pre = (pre_hold_s * rig.rate_hz).round() as usize;
+    let x0 = rig.knee.neutral_pose;
+    for _ in 0..n_pre {
+        rig.sample_at_pose(&mut tr, &x0)?;
+    }
+    let n = (profile.duration_s() * rig.rate_hz).round() as u64;
+    let ctrl = if kind == TestKind::Lachman {
+        Axis::AP
+    } else {
+        Axis::AA
+    }
+    .index();
+    let mut reversals = Vec::new();
+    let mut next_rev = 0;
+    for k in 1..=n {
+        let tau = k as f64 / rig.rate_hz;
+        let target = profile.load_at(tau);
+        let (x, f) = rig.knee.displacement_with_held(&target, fe, held)?;
+        let fm = rig.sensor.measure_load(&f, rig.rng);
+        let xm = rig.sensor.measure_displacement(&x, rig.rng);
+        let t = rig.now();
+        rig.next_sample += 1;
+        tr.push(t, fm, xm);
+        if next_rev < rev_t.len() && tau + 0.5 / rig.rate_hz >= rev_t[next_rev] {
+            reversals.push(Reversal {
+                kind,
+                flexion_deg,
+                sample: tr.time_s.len() - 1,
+                time_s: t,
+                reason: ReversalReason::TargetLoad,
+                displacement: xm[ctrl],
+            });
+            next_rev += 1;
+        }
+    }
+    Ok((tr, reversals))
+}
