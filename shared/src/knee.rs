@@ -242,22 +242,50 @@ impl AxisResponse {
         if self.toe_slack == 0.0 {
             return Some(v);
         }
-        // Solve u + δ tanh(u/w) = v; the root lies in [v − δ, v + δ].
+        // Solve u + δ tanh(u/w) = v; the root lies in [v − δ, v + δ]. Newton
+        // (the slope is at least 1) kept inside the bracket.
         let d = self.toe_slack;
-        Some(solve_increasing(|u| self.toe(u) - v, v - d, v + d))
+        let (mut lo, mut hi) = (v - d, v + d);
+        let mut u = v - d * libm::tanh(v / self.toe_width);
+        for _ in 0..100 {
+            let g = self.toe(u) - v;
+            if g == 0.0 {
+                return Some(u);
+            }
+            if g < 0.0 {
+                lo = u;
+            } else {
+                hi = u;
+            }
+            let sech = 1.0 / libm::cosh(u / self.toe_width);
+            let step = g / (1.0 + d / self.toe_width * sech * sech);
+            let mut next = u - step;
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - u).abs() <= 2.0 * f64::EPSILON * u.abs().max(self.toe_width * 1e-300) {
+                return Some(next);
+            }
+            u = next;
+        }
+        Some(u)
     }
 }
 
 /// Root of a continuous strictly increasing `f` on `[lo, hi]` with
-/// `f(lo) ≤ 0 ≤ f(hi)`, by bisection to the last bit (at most ~1100 halvings
-/// in the worst case, typically ~60).
+/// `f(lo) ≤ 0 ≤ f(hi)`, by bisection to a relative width of one ulp (about 55
+/// halvings; an exact zero, e.g. a held axis at neutral, ends it at once).
 fn solve_increasing(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
-    for _ in 0..2000 {
+    for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if !(mid > lo && mid < hi) {
+        if !(mid > lo && mid < hi) || hi - lo <= f64::EPSILON * lo.abs().max(hi.abs()) {
             break;
         }
-        if f(mid) < 0.0 {
+        let fm = f(mid);
+        if fm == 0.0 {
+            return mid;
+        }
+        if fm < 0.0 {
             lo = mid;
         } else {
             hi = mid;
@@ -750,6 +778,81 @@ mod tests {
         let cf = mat_vec(&c, &f);
         for i in 0..DOF {
             assert!((x[i] - x0[i] - cf[i]).abs() < 1e-12);
+        }
+    }
+
+    mod props {
+        use super::super::*;
+        use proptest::prelude::*;
+
+        /// A random SPD compliance of knee-like magnitude: `C = G⁻¹ L Lᵀ G⁻¹`
+        /// with `L` lower triangular (positive diagonal), `G = diag(1,1,1,80,80,80)`.
+        fn compliance() -> impl Strategy<Value = Mat6> {
+            (
+                proptest::collection::vec(-0.1f64..0.1, 15),
+                proptest::collection::vec(0.05f64..0.4, 6),
+            )
+                .prop_map(|(off, diag)| {
+                    let mut l = [[0.0; DOF]; DOF];
+                    let mut k = 0;
+                    for i in 0..DOF {
+                        l[i][i] = diag[i];
+                        for j in 0..i {
+                            l[i][j] = off[k];
+                            k += 1;
+                        }
+                    }
+                    let g = |i: usize| if i < 3 { 1.0 } else { 1.0 / 80.0 };
+                    let mut c = [[0.0; DOF]; DOF];
+                    for i in 0..DOF {
+                        for j in 0..DOF {
+                            let s: f64 = (0..DOF).map(|m| l[i][m] * l[j][m]).sum();
+                            c[i][j] = g(i) * s * g(j);
+                        }
+                    }
+                    c
+                })
+        }
+
+        fn load() -> impl Strategy<Value = Vec6> {
+            proptest::array::uniform6(-1.0f64..1.0).prop_map(|u| {
+                [
+                    u[0] * 60.0,
+                    u[1] * 60.0,
+                    u[2] * 60.0,
+                    u[3] * 3000.0,
+                    u[4] * 3000.0,
+                    u[5] * 3000.0,
+                ]
+            })
+        }
+
+        proptest! {
+            #[test]
+            fn position_control_inverts_force_control(c in compliance(), f in load(), pre in load(), hyst in any::<bool>()) {
+                let mut k = Knee::new(c, [0.0; DOF], [0.0; DOF]).unwrap()
+                    .with_response(Response::default_nonlinear()).unwrap();
+                if hyst {
+                    k = k.with_hysteresis(Hysteresis::default_loops()).unwrap();
+                }
+                // Some loading history first.
+                k.displacement_under(&pre);
+                let mut a = k.clone();
+                let mut b = k.clone();
+                let x = a.displacement_under(&f);
+                let back = b.load_at(&x).unwrap();
+                let xb = b.clone().displacement_under(&back);
+                // Both knees now share the same history: same response to `pre`.
+                let (xa2, xb2) = (a.displacement_under(&pre), b.displacement_under(&pre));
+                for i in 0..DOF {
+                    prop_assert!((xa2[i] - xb2[i]).abs() <= 1e-9, "state differs on axis {}", i);
+                }
+                // Round trip in displacement (well conditioned): same pose.
+                for i in 0..DOF {
+                    let tol = if i < 3 { 1e-9 } else { 1e-11 };
+                    prop_assert!((xb[i] - x[i]).abs() <= tol, "axis {}: {} vs {}", i, xb[i], x[i]);
+                }
+            }
         }
     }
 
