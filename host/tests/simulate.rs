@@ -390,6 +390,18 @@ fn check_reversals(s: &SimulatedDataset, cfg: &SimConfig) -> Vec<&'static str> {
             .map(|f| sign * f[i])
             .collect();
         let last = cx.len() - 1;
+        // No earlier sample met the load condition on any component.
+        for f in &t.load[n_pre..r.sample] {
+            for a in Axis::ALL {
+                let lim = protocol::load_limit(a, &s.dataset.subject.condition);
+                assert!(
+                    f[a.index()].abs() < lim,
+                    "{}: {a} load {} met {lim} before the reversal",
+                    t.kind,
+                    f[a.index()]
+                );
+            }
+        }
         // No earlier sample met the load or pose condition.
         for k in 0..last {
             assert!(
@@ -417,10 +429,17 @@ fn check_reversals(s: &SimulatedDataset, cfg: &SimConfig) -> Vec<&'static str> {
                 assert!((cx[last] - plim).abs() <= dres / 2.0 + 1e-12);
                 assert_eq!(limit, sign * plim);
             }
-            ReversalReason::UltimateLoad { load, limit } => {
-                assert_eq!(limit, llim);
-                assert_eq!(load, t.load[r.sample][i]);
-                assert!(load.abs() >= llim);
+            ReversalReason::UltimateLoad {
+                axis: la,
+                load,
+                limit,
+            } => {
+                assert_eq!(
+                    limit,
+                    protocol::load_limit(la, &s.dataset.subject.condition)
+                );
+                assert_eq!(load, t.load[r.sample][la.index()]);
+                assert!(load.abs() >= limit);
             }
             ReversalReason::UltimateSlope {
                 slope: sl,

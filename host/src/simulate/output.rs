@@ -183,7 +183,7 @@ pub fn write_session_file(sim: &SimulatedDataset, path: &Path) -> Result<()> {
                                 axis,
                                 value: t.load[i][axis.index()] as f32,
                             }),
-                            ReversalReason::UltimateLoad { load, limit } => {
+                            ReversalReason::UltimateLoad { axis, load, limit } => {
                                 Some(Event::LimitExceeded {
                                     axis,
                                     value: load as f32,
@@ -225,7 +225,9 @@ pub fn write_session_file(sim: &SimulatedDataset, path: &Path) -> Result<()> {
 pub fn reversal_text(r: &super::protocol::Reversal) -> String {
     let detail = match r.reason {
         ReversalReason::UltimatePose { limit } => format!("limit={limit}"),
-        ReversalReason::UltimateLoad { load, limit } => format!("load={load} limit={limit}"),
+        ReversalReason::UltimateLoad { axis, load, limit } => {
+            format!("axis={axis} load={load} limit={limit}")
+        }
         ReversalReason::UltimateSlope { slope, reference } => {
             format!("slope={slope} reference={reference}")
         }

@@ -12,7 +12,10 @@
 //! 2. ultimate load: the measured load on the controlled axis reaches the
 //!    condition's limit: 200 N / 20 N·m intact, reduced after ligament cuts as
 //!    in the thesis (first cut 180 N / 18 N·m: `acl_deficient`; second cut
-//!    144 N / 14 N·m: `acl_pcl_deficient`);
+//!    144 N / 14 N·m: `acl_pcl_deficient`). *Our addition:* the same limit on
+//!    every other load component (a constrained test loads the other axes
+//!    through the couplings, up to several times the limit with the published
+//!    matrices), recorded with the axis that reached it;
 //! 3. ultimate slope: from 2 s after the start of the motion, the least-squares
 //!    slope of the controlled load against the controlled displacement over the
 //!    previous second differs by more than 20 % from the "linear" slope, taken
@@ -40,7 +43,7 @@
 
 use crate::specimen::{Rng, SensorModel};
 use laxity_shared::knee::{Knee, KneeError, LoadKeyframe, LoadProfile};
-use laxity_shared::units::{deg_to_rad, Axis, Direction, KnownCondition, TestKind, Vec6};
+use laxity_shared::units::{deg_to_rad, Axis, Direction, KnownCondition, TestKind, Vec6, DOF};
 
 /// Position-control speed of translations except PD (mm/s).
 pub const SPEED_TRANSLATION_MM_S: f64 = 0.33;
@@ -111,8 +114,11 @@ pub enum ReversalReason {
         /// The limit reached.
         limit: f64,
     },
-    /// The measured controlled load reached the ultimate load.
+    /// A measured load reached the ultimate load: the controlled one (the
+    /// thesis's condition) or, our addition, any other component.
     UltimateLoad {
+        /// The axis of the load component.
+        axis: Axis,
         /// Measured load (N or N·mm).
         load: f64,
         /// The limit (N or N·mm).
@@ -294,8 +300,22 @@ pub fn position_test(
         }
         if fm[i].abs() >= llim {
             break rev(ReversalReason::UltimateLoad {
+                axis,
                 load: fm[i],
                 limit: llim,
+            });
+        }
+        // Our addition: the same limit on every other component, so that no
+        // load on the specimen exceeds the rig's limits (constrained tests
+        // load the uncontrolled axes through the couplings).
+        if let Some(j) =
+            (0..DOF).find(|&j| j != i && fm[j].abs() >= load_limit(Axis::ALL[j], rig.condition))
+        {
+            let a = Axis::ALL[j];
+            break rev(ReversalReason::UltimateLoad {
+                axis: a,
+                load: fm[j],
+                limit: load_limit(a, rig.condition),
             });
         }
         let m = ctrl_x.len();
