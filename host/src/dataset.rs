@@ -99,6 +99,10 @@ pub struct MatrixRecord {
     pub standard_error: [[Option<f64>; 6]; 6],
     /// Inputs, software version and parameters.
     pub provenance: Provenance,
+    /// What a reader must know to interpret the matrix (identifiability, dropped DoFs, prior
+    /// used, PD repair), one sentence each. Absent in older files.
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
 
 /// Unit labels of a matrix file.

@@ -7,4 +7,6 @@
 
 pub mod dataset;
 pub mod error;
+pub mod fit;
+pub mod preprocess;
 pub mod spd;
