@@ -5,8 +5,16 @@
 //! one subcommand to one module.
 #![deny(missing_docs)]
 
+pub mod acquire;
+pub mod csv;
 pub mod dataset;
 pub mod error;
+pub mod export;
 pub mod fit;
+pub mod inspect;
+pub mod ports;
 pub mod preprocess;
+pub mod pseudonym;
+pub mod record;
+pub mod session;
 pub mod spd;
