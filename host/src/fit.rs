@@ -32,6 +32,7 @@
 //! `s² (AᵀWA)⁻¹` mapped to `C` by a numerical Jacobian (checked by Monte Carlo coverage in
 //! `host/tests/fit_coverage.rs`).
 
+pub mod cli;
 pub mod synth;
 
 use crate::dataset::TestData;

@@ -18,3 +18,4 @@ pub mod pseudonym;
 pub mod record;
 pub mod session;
 pub mod spd;
+pub mod validate;

@@ -37,6 +37,16 @@ const COMMANDS: &[Entry] = &[
         "turn a plain CSV of another rig into a session",
         laxity_host::export::cmd_import,
     ),
+    (
+        "fit",
+        "fit compliance matrices (per condition and flexion) from sessions or CSV",
+        laxity_host::fit::cli::cmd_fit,
+    ),
+    (
+        "validate",
+        "cross-validate matrices and predict force-control tests",
+        laxity_host::validate::cmd_validate,
+    ),
 ];
 
 fn cmd_version(_: lexopt::Parser) -> Result<()> {

@@ -1,4 +1,5 @@
 //! Monte Carlo coverage of the nominal 95% intervals of the `best` fit (seeded).
+#![allow(clippy::needless_range_loop)]
 //!
 //! 200 synthetic repetitions of the ten position-control tests of one knee (load noise 3 N and
 //! 0.2 N·m standard deviation, as the thesis rig's resolution), through pre-processing and the
@@ -37,7 +38,10 @@ fn nominal_95_percent_intervals_cover_the_truth() {
         for j in i..5 {
             let cov = hits[i][j] as f64 / runs as f64;
             eprintln!("coverage C[{i},{j}] = {cov:.3}");
-            assert!((0.88..=0.99).contains(&cov), "term ({i},{j}) coverage {cov}");
+            assert!(
+                (0.88..=0.99).contains(&cov),
+                "term ({i},{j}) coverage {cov}"
+            );
             total += hits[i][j];
         }
     }

@@ -1,0 +1,112 @@
+//! `laxity fit` / `laxity validate` through the binary on plain CSV files.
+
+use laxity_host::csv::{write_csv, Row, TestGroup};
+use laxity_host::dataset::{MatrixRecord, TestData};
+use laxity_host::fit::synth::{self, Rng, SynthOptions};
+use std::path::PathBuf;
+use std::process::Command;
+
+fn write(name: &str, tests: &[TestData]) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("laxity-fit-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    let groups: Vec<TestGroup> = tests
+        .iter()
+        .map(|t| TestGroup {
+            kind: t.kind,
+            flexion_deg: t.flexion_deg,
+            first_line: 0,
+            rows: (0..t.len())
+                .map(|k| Row {
+                    time_s: t.time_s[k],
+                    load: t.load[k],
+                    displacement: t.displacement[k],
+                })
+                .collect(),
+        })
+        .collect();
+    let mut f = std::fs::File::create(&p).unwrap();
+    write_csv(&mut f, &groups).unwrap();
+    p
+}
+
+fn laxity(args: &[&str]) -> (bool, String, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_laxity"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn five_dof_csv_reports_fe_not_identified() {
+    let c = synth::random_compliance(&mut Rng::new(5), 80.0, 0.02, 0.5);
+    let tests = synth::position_tests(&c, 30.0, &SynthOptions::default(), &mut Rng::new(1));
+    let p = write("five.csv", &tests);
+    let out = p.with_extension("json");
+    let (ok, stdout, stderr) = laxity(&[
+        "fit",
+        p.to_str().unwrap(),
+        "--condition",
+        "intact",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("FE direction: not identified"), "{stdout}");
+    for line in stdout.lines().filter(|l| l.contains(",FE]")) {
+        assert!(line.ends_with("not identified"), "{line}");
+    }
+    assert!(stdout.contains("mm/N"));
+    let rec: MatrixRecord = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(rec.identified_rank, 5);
+    assert_eq!(rec.condition, "intact");
+    assert!(!rec.identified[5][5] && rec.standard_error[5][5].is_none());
+    assert_eq!(rec.provenance.inputs.len(), 1);
+    assert_eq!(rec.provenance.inputs[0].sha256.len(), 64);
+    // JSON on stdout, every method.
+    for m in ["best", "ch4-qr", "ch5-cholesky"] {
+        let (ok, stdout, stderr) = laxity(&["fit", p.to_str().unwrap(), "--method", m, "--json"]);
+        assert!(ok, "{m}: {stderr}");
+        let rec: MatrixRecord = serde_json::from_str(&stdout).unwrap();
+        assert_eq!(rec.identified_rank, 5, "{m}");
+    }
+    // Validation.
+    let (ok, stdout, stderr) = laxity(&["validate", p.to_str().unwrap()]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("NRMSE") && stdout.contains("FE: not moved"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn bad_inputs_fail_with_one_line() {
+    let (ok, _, stderr) = laxity(&["fit", "/nonexistent/x.csv"]);
+    assert!(!ok && stderr.contains("/nonexistent/x.csv"), "{stderr}");
+    let (ok, _, stderr) = laxity(&["fit"]);
+    assert!(!ok && stderr.contains("no input"), "{stderr}");
+    let c = synth::random_compliance(&mut Rng::new(6), 80.0, 0.02, 0.5);
+    let mut tests = synth::position_tests(&c, 30.0, &SynthOptions::default(), &mut Rng::new(2));
+    for t in tests.iter_mut() {
+        for d in t.displacement.iter_mut() {
+            *d = [0.0; 6];
+        }
+    }
+    let p = write("dead.csv", &tests);
+    let (ok, _, stderr) = laxity(&["fit", p.to_str().unwrap()]);
+    assert!(!ok, "{stderr}");
+    assert!(
+        stderr.contains("every test was rejected") && stderr.contains("dead.csv"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1);
+    let (ok, _, stderr) = laxity(&["fit", p.to_str().unwrap(), "--method", "nope"]);
+    assert!(!ok && stderr.contains("unknown method"), "{stderr}");
+    let (ok, _, stderr) = laxity(&["fit", p.to_str().unwrap(), "--flexion", "45"]);
+    assert!(!ok && stderr.contains("no test at 45 deg"), "{stderr}");
+}
