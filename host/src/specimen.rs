@@ -276,9 +276,15 @@ pub fn published_tables() -> Result<Vec<PrintedTable>> {
 pub fn repair(t: &PrintedTable, ell_mm: f64) -> Result<RepairedTable> {
     let r = spd::nearest_spd_compliance(&spd::from_array(&t.compliance), ell_mm, REPAIR_FLOOR_REL)
         .map_err(|e| e.context(format!("matrix at {} deg ({})", t.flexion_deg, t.condition)))?;
+    // An unmoved matrix is kept bit for bit (not passed through the scaling).
+    let repaired = if r.distance == 0.0 {
+        t.compliance
+    } else {
+        spd::to_array(&r.matrix)
+    };
     Ok(RepairedTable {
         printed: t.clone(),
-        repaired: spd::to_array(&r.matrix),
+        repaired,
         min_eigenvalue_before: r.min_eigenvalue_before,
         distance: r.distance,
         relative_distance: r.relative_distance,
