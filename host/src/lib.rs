@@ -17,5 +17,7 @@ pub mod preprocess;
 pub mod pseudonym;
 pub mod record;
 pub mod session;
+pub mod simulate;
 pub mod spd;
+pub mod specimen;
 pub mod validate;
