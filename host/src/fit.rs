@@ -874,16 +874,78 @@ fn best_fit(tests: &[&Processed], opts: &FitOptions, reg: Regression) -> Result<
     let ell = opts.ell_mm;
     let s = stack(tests, reg, ell, opts.center_tests);
     let ex = excitation(&s, opts.rank_tol)?;
-    let r = ex.r;
     let weights = if opts.statistical_weights {
         Weights::Statistical
     } else {
         Weights::Fixed([1.0; DOF])
     };
     let lf = lin_fit(&s, &ex, weights, Some(opts.pd_floor))?;
-    let prior_scaled = opts
-        .prior
-        .map(|p| spd::scale_compliance(&from_array(&p), ell));
+    if reg == Regression::LoadOnDisplacement && lf.pd_active && opts.prior.is_none() {
+        if let Some(kept) = ex.snapped.clone() {
+            // The stiffness fit is not positive definite: the tests disagree on K beyond noise
+            // (non-linearity, inconsistent tests), and inverting an indefinite K amplifies that
+            // without bound in the compliant directions. Fit the clamped compliance directly
+            // (d_kept = C_kk f_kept, exact for a linear knee with the dropped axes held), which
+            // errs in the stiff directions, where compliance is small.
+            let mut sc = stack(
+                tests,
+                Regression::DisplacementOnLoad,
+                ell,
+                opts.center_tests,
+            );
+            for v in sc.x.iter_mut().chain(sc.y.iter_mut()) {
+                for i in 0..DOF {
+                    if !kept.contains(&i) {
+                        v[i] = 0.0;
+                    }
+                }
+            }
+            let mut exc = excitation(&sc, opts.rank_tol)?;
+            if exc.snapped.as_ref() != Some(&kept) {
+                // Force the clamped model on the moved axes (the loads are weak, not absent,
+                // along the compliant directions).
+                let mut order = kept.clone();
+                order.extend((0..DOF).filter(|i| !kept.contains(i)));
+                exc.u = M6::from_fn(|i, k| if order[k] == i { 1.0 } else { 0.0 });
+                exc.r = kept.len();
+                exc.snapped = Some(kept.clone());
+            }
+            {
+                let lfc = lin_fit(&sc, &exc, weights, Some(opts.pd_floor))?;
+                let mut res = best_core(
+                    tests.len(),
+                    &sc,
+                    &exc,
+                    &lfc,
+                    opts,
+                    Regression::DisplacementOnLoad,
+                    Some(&kept),
+                )?;
+                res.notes.insert(1, "the stiffness fit f = K d was not positive definite (the tests disagree beyond noise: non-linearity or inconsistent tests); the clamped compliance was fitted directly from d = C f on the moved axes instead (load noise then attenuates C slightly)".into());
+                return Ok(res);
+            }
+        }
+    }
+    best_core(tests.len(), &s, &ex, &lf, opts, reg, None)
+}
+
+fn best_core(
+    ntests: usize,
+    s: &Stack,
+    ex: &Excitation,
+    lf: &LinFit,
+    opts: &FitOptions,
+    reg: Regression,
+    clamped: Option<&Vec<usize>>,
+) -> Result<FitResult> {
+    let ell = opts.ell_mm;
+    let r = ex.r;
+    let prior_scaled = if clamped.is_some() {
+        None
+    } else {
+        opts.prior
+            .map(|p| spd::scale_compliance(&from_array(&p), ell))
+    };
     if let Some(p) = &prior_scaled {
         if !spd::is_spd(p) {
             return Err(Error::new(
@@ -917,7 +979,13 @@ fn best_fit(tests: &[&Processed], opts: &FitOptions, reg: Regression) -> Result<
     let uperp_norm: Vec<f64> = (0..DOF)
         .map(|i| (r..DOF).map(|k| ex.u[(i, k)].powi(2)).sum::<f64>().sqrt())
         .collect();
-    if r == DOF {
+    if let Some(kept) = clamped {
+        for (i, row) in identified.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = kept.contains(&i) && kept.contains(&j);
+            }
+        }
+    } else if r == DOF {
         identified = [[true; DOF]; DOF];
     } else if prior_used {
         let p2 = prior_scaled.map(|p| p * 2.0);
@@ -983,7 +1051,13 @@ fn best_fit(tests: &[&Processed], opts: &FitOptions, reg: Regression) -> Result<
         None => vec![],
     };
     let mut notes = Vec::new();
-    let sv_unit = match reg {
+    let reg_note = reg;
+    let reg = if clamped.is_some() {
+        Regression::LoadOnDisplacement
+    } else {
+        reg
+    };
+    let sv_unit = match reg_note {
         Regression::LoadOnDisplacement => "mm (scaled displacement)",
         Regression::DisplacementOnLoad => "N (scaled load)",
     };
@@ -1025,7 +1099,7 @@ fn best_fit(tests: &[&Processed], opts: &FitOptions, reg: Regression) -> Result<
         notes.push("the positive-definite constraint was active: intervals are approximate".into());
     }
     let to_internal = |v: &Vector6<f64>| -> Vec6 {
-        std::array::from_fn(|i| match reg {
+        std::array::from_fn(|i| match reg_note {
             Regression::LoadOnDisplacement => {
                 if i < 3 {
                     v[i]
@@ -1048,7 +1122,7 @@ fn best_fit(tests: &[&Processed], opts: &FitOptions, reg: Regression) -> Result<
         flexion_deg: 0.0,
         compliance: to_array(&c),
         stiffness,
-        regression: reg,
+        regression: reg_note,
         singular_values: ex.sv.clone(),
         singular_value_unit: sv_unit.into(),
         identified_rank: r,
@@ -1061,7 +1135,7 @@ fn best_fit(tests: &[&Processed], opts: &FitOptions, reg: Regression) -> Result<
         residual_rms: to_internal(&lf.rms),
         pd_distance: 0.0,
         weight_mm: None,
-        tests_used: tests.len(),
+        tests_used: ntests,
         samples_used: s.x.len(),
         notes,
         warnings: vec![],

@@ -8,6 +8,7 @@
 pub mod acquire;
 pub mod csv;
 pub mod dataset;
+pub mod demo;
 pub mod error;
 pub mod export;
 pub mod fit;

@@ -48,6 +48,11 @@ const COMMANDS: &[Entry] = &[
         laxity_host::fit::cli::cmd_fit,
     ),
     (
+        "demo",
+        "the whole pipeline on virtual knees: simulate, fit, validate (README's main command)",
+        laxity_host::demo::cmd_demo,
+    ),
+    (
         "validate",
         "cross-validate matrices and predict force-control tests",
         laxity_host::validate::cmd_validate,
