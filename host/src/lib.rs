@@ -8,11 +8,14 @@
 pub mod acquire;
 pub mod csv;
 pub mod dataset;
+pub mod decompose;
 pub mod error;
 pub mod export;
 pub mod inspect;
+pub mod population;
 pub mod ports;
 pub mod pseudonym;
 pub mod record;
 pub mod session;
 pub mod spd;
+pub mod stats;

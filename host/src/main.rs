@@ -37,6 +37,16 @@ const COMMANDS: &[Entry] = &[
         "turn a plain CSV of another rig into a session",
         laxity_host::export::cmd_import,
     ),
+    (
+        "decompose",
+        "principal axes decomposition of a matrix file",
+        laxity_host::decompose::cmd,
+    ),
+    (
+        "population",
+        "build or show a population model (Karcher mean per flexion)",
+        laxity_host::population::cmd,
+    ),
 ];
 
 fn cmd_version(_: lexopt::Parser) -> Result<()> {
