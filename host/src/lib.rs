@@ -12,6 +12,7 @@ pub mod decompose;
 pub mod error;
 pub mod export;
 pub mod inspect;
+pub mod personalise;
 pub mod population;
 pub mod ports;
 pub mod pseudonym;

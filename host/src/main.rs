@@ -47,6 +47,11 @@ const COMMANDS: &[Entry] = &[
         "build or show a population model (Karcher mean per flexion)",
         laxity_host::population::cmd,
     ),
+    (
+        "personalise",
+        "personalise a population prior with Lachman / pivot-shift tests",
+        laxity_host::personalise::cmd,
+    ),
 ];
 
 fn cmd_version(_: lexopt::Parser) -> Result<()> {

@@ -1,0 +1,240 @@
+use super::sim::*;
+use super::*;
+
+fn prior30() -> M6 {
+    crate::population::PopulationModel::shipped()
+        .unwrap()
+        .prior("intact", 30.0)
+        .unwrap()
+        .compliance
+}
+
+#[test]
+fn noiseless_lachman_recovers_the_excited_column_exactly() {
+    let prior = prior30();
+    let mut rng = Rng::new(7);
+    let truth = random_specimen(&prior, 0.2, &mut rng);
+    let noise = Noise {
+        translation_mm: 0.0,
+        rotation_rad: 0.0,
+        force_n: 0.0,
+        moment_nmm: 0.0,
+        off_axis_force_n: 0.0,
+        off_axis_moment_nmm: 0.0,
+    };
+    let tests = simulate(&truth, TestSet::Lachman, &noise, 30.0, &mut rng);
+    let (c, _) = collect(&tests, 80.0).unwrap();
+    for est in Estimator::ALL {
+        let p = personalise(
+            &prior,
+            &c,
+            None,
+            &Options {
+                estimator: est,
+                ..Options::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(p.excitation.rank, 1);
+        assert_eq!(p.excitation.excited_axes, vec![Axis::AP]);
+        assert!(crate::spd::is_spd(&p.compliance));
+        if est == Estimator::SchurCompletion {
+            for i in 0..6 {
+                let rel = (p.compliance[(i, 0)] - truth[(i, 0)]).abs() / truth[(0, 0)];
+                assert!(
+                    rel < 1e-6,
+                    "{est:?} row {i}: {} vs {}",
+                    p.compliance[(i, 0)],
+                    truth[(i, 0)]
+                );
+            }
+        }
+        // Identified flags: AP row and column only.
+        for i in 0..6 {
+            for j in 0..6 {
+                assert_eq!(p.identified[i][j], i == 0 || j == 0);
+            }
+        }
+    }
+}
+
+fn quiet() -> Noise {
+    Noise {
+        translation_mm: 0.0,
+        rotation_rad: 0.0,
+        force_n: 0.0,
+        moment_nmm: 0.0,
+        off_axis_force_n: 0.0,
+        off_axis_moment_nmm: 0.0,
+    }
+}
+
+#[test]
+fn default_estimator_recovers_excited_terms_and_keeps_the_prior_elsewhere() {
+    // Noiseless pivot shift + Lachman on a specimen close to the prior: the
+    // excited rows/columns (AP, AA, IE) must equal the truth, and when no PD
+    // correction is needed the unexcited block (PD, ML, FE) must equal the prior.
+    let prior = prior30();
+    let mut rng = Rng::new(11);
+    let truth = random_specimen(&prior, 0.02, &mut rng);
+    let tests = simulate(&truth, TestSet::Both, &quiet(), 30.0, &mut rng);
+    let (c, _) = collect(&tests, 80.0).unwrap();
+    let p = personalise(&prior, &c, None, &Options::default()).unwrap();
+    assert_eq!(
+        p.excitation.excited_axes,
+        vec![Axis::AP, Axis::AA, Axis::IE]
+    );
+    let ex = [0usize, 3, 4];
+    let g = [1.0, 1.0, 1.0, 80.0, 80.0, 80.0];
+    let scale = crate::spd::scale_compliance(&truth, 80.0).norm();
+    for i in 0..6 {
+        for j in 0..6 {
+            let (pv, tv, qv) = (p.compliance[(i, j)], truth[(i, j)], prior[(i, j)]);
+            if ex.contains(&i) || ex.contains(&j) {
+                assert!(
+                    (pv - tv).abs() * g[i] * g[j] < 1e-6 * scale,
+                    "C[{i},{j}] {pv} vs truth {tv}"
+                );
+            } else if p.pd_step.starts_with("none") {
+                assert!(
+                    (pv - qv).abs() <= 1e-12 * qv.abs(),
+                    "C[{i},{j}] should stay at the prior"
+                );
+            }
+        }
+    }
+    let terms = term_changes(&p);
+    assert_eq!(
+        terms.iter().filter(|t| t.status == "identified").count(),
+        15
+    );
+}
+
+#[test]
+fn fixed_ratio_pivot_shift_identifies_only_a_combination() {
+    // Both moments in phase: one excited direction (AA+IE)/√2, no axis fully excited.
+    let prior = prior30();
+    let mut t = simulate(
+        &prior,
+        TestSet::PivotShift,
+        &quiet(),
+        30.0,
+        &mut Rng::new(3),
+    );
+    for f in t[0].load.iter_mut() {
+        f[4] = f[3];
+    }
+    for (f, d) in t[0].load.clone().iter().zip(t[0].displacement.iter_mut()) {
+        *d = (prior * Vector6::from(*f)).into();
+    }
+    let (c, _) = collect(&t, 80.0).unwrap();
+    let p = personalise(&prior, &c, None, &Options::default()).unwrap();
+    assert_eq!(p.excitation.rank, 1);
+    assert!(p.excitation.excited_axes.is_empty());
+    assert!(p.identified.iter().flatten().all(|b| !b));
+    assert!(crate::spd::is_spd(&p.compliance));
+    // The truth equals the prior here: nothing may move.
+    assert!((p.compliance - prior).norm() < 1e-6 * prior.norm());
+}
+
+#[test]
+fn refuses_data_without_clinical_tests_or_mixed_flexion() {
+    let prior = prior30();
+    let mut t = simulate(&prior, TestSet::Both, &quiet(), 30.0, &mut Rng::new(5));
+    t[1].flexion_deg = 60.0;
+    assert!(collect(&t, 80.0).is_err());
+    t[0].kind = TestKind::SingleDof {
+        axis: Axis::AP,
+        direction: laxity_shared::units::Direction::Positive,
+    };
+    t.truncate(1);
+    let e = collect(&t, 80.0).unwrap_err();
+    assert!(e.message().contains("no clinical test"), "{e}");
+}
+
+/// The acceptance criterion, per specimen: on simulated specimens the
+/// default estimator reduces the error of the excited terms by at least a factor
+/// 10 and never increases the error of the unexcited terms (compliance, scaled
+/// Frobenius; a 1e-9 relative allowance for rounding).
+#[test]
+fn personalisation_beats_the_prior_in_excited_and_never_loses_in_unexcited_terms() {
+    let prior = prior30();
+    let ell = 80.0;
+    for set in TestSet::ALL {
+        let mut rng = Rng::new(99 + set as u64);
+        for k in 0..15 {
+            let truth = random_specimen(&prior, 0.3, &mut rng);
+            let tests = simulate(&truth, set, &Noise::default(), 30.0, &mut rng);
+            let (c, _) = collect(&tests, ell).unwrap();
+            let p = personalise(&prior, &c, None, &Options::default()).unwrap();
+            assert!(crate::spd::is_spd(&p.compliance));
+            let ts = crate::spd::scale_compliance(&truth, ell);
+            let (eb, ub) = split_error(
+                &(crate::spd::scale_compliance(&prior, ell) - ts),
+                &set.axes(),
+            );
+            let (ea, ua) = split_error(
+                &(crate::spd::scale_compliance(&p.compliance, ell) - ts),
+                &set.axes(),
+            );
+            assert!(
+                ea < 0.1 * eb,
+                "{set:?} specimen {k}: excited {ea} vs prior {eb}"
+            );
+            assert!(
+                ua <= ub * (1.0 + 1e-9),
+                "{set:?} specimen {k}: unexcited {ua} vs prior {ub}"
+            );
+        }
+    }
+}
+
+/// The same comparison for the Schur completion shows why it is not the default:
+/// it is better on average in the unexcited terms but worse for some specimens.
+#[test]
+fn schur_completion_can_worsen_unexcited_terms() {
+    let prior = prior30();
+    let rows = benchmark(&BenchConfig {
+        specimens: 20,
+        sigma: 0.3,
+        seed: 1,
+        prior,
+        flexion_deg: 30.0,
+        noise: Noise::default(),
+    })
+    .unwrap();
+    let worst = rows
+        .iter()
+        .filter(|r| r.estimator == Estimator::SchurCompletion)
+        .map(|r| r.unexcited_ratio_max)
+        .fold(0.0, f64::max);
+    assert!(worst > 1.0, "worst unexcited ratio {worst}");
+    for r in rows.iter().filter(|r| r.estimator == Estimator::DEFAULT) {
+        assert!(r.unexcited_ratio_max <= 1.0 + 1e-9);
+        assert!(r.excited_ratio_mean < 0.1);
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    #[test]
+    fn every_estimator_returns_spd(seed in 0u64..1_000_000, sigma in 0.05f64..1.0, set in 0usize..3, noise_scale in 0.0f64..20.0) {
+        let prior = prior30();
+        let mut rng = Rng::new(seed);
+        let truth = random_specimen(&prior, sigma, &mut rng);
+        let d = Noise::default();
+        let noise = Noise {
+            translation_mm: d.translation_mm * noise_scale,
+            rotation_rad: d.rotation_rad * noise_scale,
+            force_n: d.force_n * noise_scale,
+            moment_nmm: d.moment_nmm * noise_scale,
+            ..d
+        };
+        let tests = simulate(&truth, TestSet::ALL[set], &noise, 30.0, &mut rng);
+        let (c, _) = collect(&tests, 80.0).unwrap();
+        for est in Estimator::ALL {
+            let p = personalise(&prior, &c, None, &Options { estimator: est, ..Options::default() }).unwrap();
+            proptest::prop_assert!(crate::spd::is_spd(&p.compliance), "{:?}", est);
+        }
+    }
+}
