@@ -6,6 +6,8 @@
 #![deny(missing_docs)]
 
 pub mod acquire;
+pub mod clinical;
+pub mod compare;
 pub mod csv;
 pub mod dataset;
 pub mod decompose;

@@ -52,6 +52,16 @@ const COMMANDS: &[Entry] = &[
         "personalise a population prior with Lachman / pivot-shift tests",
         laxity_host::personalise::cmd,
     ),
+    (
+        "compare",
+        "Bland–Altman of clinical-test vs 6-DoF matrices (terms, PAD)",
+        laxity_host::compare::cmd,
+    ),
+    (
+        "clinical",
+        "Lachman numbers: ATT at 67/89/134 N and max, compliance index, SSD",
+        laxity_host::clinical::cmd,
+    ),
 ];
 
 fn cmd_version(_: lexopt::Parser) -> Result<()> {
