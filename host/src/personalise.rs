@@ -1003,7 +1003,7 @@ fn format_report(
     );
     let _ = writeln!(
         s,
-        "fit residual RMS {:.4} mm (scaled coordinates); PD step: {}",
+        "fit residual RMS {:.4} mm (scaled coordinates; includes the prior's error on stray loads of the unexcited axes); PD step: {}",
         p.residual_rms_mm, p.pd_step
     );
     let _ = writeln!(s, "terms (upper triangle): prior -> personalised [status]");
