@@ -3,11 +3,13 @@
 //! time per personalisation. `cargo bench -p laxity-host --bench personalise`
 //! (`-- --specimens N --sigma S --seed K` to change the defaults).
 
+use laxity_host::compare::{compare, Case, Pair};
 use laxity_host::personalise::sim::{
-    format_table, random_specimen, simulate, BenchConfig, Noise, Rng, TestSet,
+    format_table, random_specimen, simulate, split_error, BenchConfig, Noise, Rng, TestSet,
 };
 use laxity_host::personalise::{collect, personalise, Estimator, Options};
 use laxity_host::population::PopulationModel;
+use laxity_host::spd::{affine_distance, scale_compliance};
 use std::time::Instant;
 
 fn main() {
@@ -15,6 +17,7 @@ fn main() {
     let mut sigma = 0.3;
     let mut seed = 20261212u64;
     let mut flexion = 30.0;
+    let mut kappa = laxity_host::personalise::PROJECTION_KAPPA;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut i = 0;
     while i < args.len() {
@@ -24,6 +27,7 @@ fn main() {
             "--sigma" => sigma = v.parse().expect("--sigma S"),
             "--seed" => seed = v.parse().expect("--seed K"),
             "--flexion" => flexion = v.parse().expect("--flexion DEG"),
+            "--kappa" => kappa = v.parse().expect("--kappa K"),
             _ => {
                 i += 1;
                 continue;
@@ -40,15 +44,107 @@ fn main() {
         prior,
         flexion_deg: flexion,
         noise: Noise::default(),
+        options: Options {
+            projection_kappa: kappa,
+            ..Options::default()
+        },
     };
     let t0 = Instant::now();
     let rows = laxity_host::personalise::benchmark(&cfg).expect("benchmark");
     let el = t0.elapsed();
     println!(
-        "personalisation benchmark: prior = shipped population, intact at {flexion} deg; {specimens} specimens per test set, sigma = {sigma} (log scale), seed {seed}; errors are Frobenius norms in scaled coordinates (l = 80 mm), mean over specimens\n"
+        "personalisation benchmark: prior = shipped population, intact at {flexion} deg; {specimens} specimens per test set, sigma = {sigma} (log scale), seed {seed}, kappa = {kappa}; errors are Frobenius norms in scaled coordinates (l = 80 mm), mean over specimens\n"
     );
     print!("{}", format_table(&rows));
     println!("\nbenchmark wall time {:.2} s", el.as_secs_f64());
+    // Thesis case: the intact prior personalised toward the published
+    // ACL-deficient matrix of the same specimen at the same angle (one case).
+    let acl = model
+        .prior("acl_deficient", flexion)
+        .expect("acl prior")
+        .compliance;
+    println!("\nintact prior -> published ACL-deficient matrix at {flexion} deg (one specimen, default noise):");
+    println!("| tests | estimator | excited before → after (mm/N) | unexcited before → after (mm/N) | affine dist before → after |\n|---|---|---|---|---|");
+    for set in TestSet::ALL {
+        let mut rng = Rng::new(seed);
+        let tests = simulate(&acl, set, &Noise::default(), flexion, &mut rng);
+        let (c, _) = collect(&tests, 80.0).expect("collect");
+        let ts = scale_compliance(&acl, 80.0);
+        let (eb, ub) = split_error(&(scale_compliance(&prior, 80.0) - ts), &set.axes());
+        for est in Estimator::ALL {
+            let opts = Options {
+                estimator: est,
+                ..cfg.options
+            };
+            let p = personalise(&prior, &c, None, &opts).expect("personalise");
+            let (ea, ua) = split_error(&(scale_compliance(&p.compliance, 80.0) - ts), &set.axes());
+            println!(
+                "| {} | {} | {:.4} → {:.4} | {:.4} → {:.4} | {:.3} → {:.3} |",
+                set.name(),
+                est.name(),
+                eb,
+                ea,
+                ub,
+                ua,
+                affine_distance(&prior, &acl).expect("d"),
+                affine_distance(&p.compliance, &acl).expect("d")
+            );
+        }
+    }
+    // Bland–Altman of the default personalisation against the truth (as the
+    // thesis compared clinical-test matrices with 6-DoF ones), per case.
+    let mut pairs = vec![];
+    for set in TestSet::ALL {
+        let mut rng = Rng::new(seed + 1);
+        for _ in 0..specimens.min(50) {
+            let truth = random_specimen(&prior, sigma, &mut rng);
+            let tests = simulate(&truth, set, &Noise::default(), flexion, &mut rng);
+            let (c, _) = collect(&tests, 80.0).expect("collect");
+            let p = personalise(&prior, &c, None, &Options::default()).expect("personalise");
+            pairs.push(Pair {
+                clinical: p.compliance,
+                reference: truth,
+                case: match set {
+                    TestSet::Lachman => Case::Lachman,
+                    TestSet::PivotShift => Case::PivotShift,
+                    TestSet::Both => Case::Both,
+                },
+            });
+        }
+    }
+    let lines = compare(&pairs).expect("compare");
+    println!(
+        "\nBland–Altman, personalised (default) − truth, {} specimens per case:",
+        specimens.min(50)
+    );
+    print!("{}", laxity_host::compare::format_text(&lines, false));
+    // Coverage of the nominal 95% intervals of the identified terms.
+    for set in [TestSet::Lachman, TestSet::Both] {
+        let truth = random_specimen(&prior, sigma, &mut Rng::new(seed + 2));
+        let mut rng = Rng::new(seed + 3);
+        let (mut hit, mut total) = (0, 0);
+        for _ in 0..200 {
+            let tests = simulate(&truth, set, &Noise::default(), flexion, &mut rng);
+            let (c, _) = collect(&tests, 80.0).expect("collect");
+            let p = personalise(&prior, &c, None, &Options::default()).expect("personalise");
+            for i in 0..6 {
+                for j in 0..6 {
+                    if let Some(se) = p.standard_error[i][j] {
+                        total += 1;
+                        if (p.compliance[(i, j)] - truth[(i, j)]).abs() <= 1.96 * se {
+                            hit += 1;
+                        }
+                    }
+                }
+            }
+        }
+        println!(
+            "coverage of nominal 95% intervals, {}: {:.1}% of {} intervals",
+            set.name(),
+            100.0 * hit as f64 / total as f64,
+            total
+        );
+    }
     // Timing of one personalisation (both tests, 2000 samples).
     let mut rng = Rng::new(1);
     let truth = random_specimen(&prior, sigma, &mut rng);

@@ -95,6 +95,9 @@ pub struct Options {
     pub ridge_rel: f64,
     /// Geodesic dispersion assumed by the shrinkage when the population's is unknown.
     pub default_dispersion: f64,
+    /// Floor `κ` of the unexcited Schur complement in the projected completion
+    /// (fraction of the prior's, Loewner order).
+    pub projection_kappa: f64,
 }
 
 impl Default for Options {
@@ -105,6 +108,7 @@ impl Default for Options {
             excitation_tol: 0.05,
             ridge_rel: 1e-6,
             default_dispersion: 0.3,
+            projection_kappa: PROJECTION_KAPPA,
         }
     }
 }
@@ -247,6 +251,7 @@ struct Fit {
     qn: DMatrix<f64>,
     zz: f64,
     sigma2: f64,
+    row_sigma2: Vec<f64>,
     excitation: Excitation,
 }
 
@@ -343,6 +348,22 @@ fn fit(prior_s: &M6, c: &Clinical, opts: &Options) -> Result<Fit> {
     let params = r * (r + 1) / 2 + (6 - r) * r;
     let dof = (6 * c.n).saturating_sub(params + 6 * c.tests.len()).max(1);
     let sigma2 = rss.max(0.0) / dof as f64;
+    // Per-row residual variances (rows of the B basis), for the standard errors:
+    // Σ z zᵀ − W Qᵀ − Q Wᵀ + W Pα Wᵀ with W = [A; X], Q = [Qs; Qn].
+    let zzt = {
+        let cdd = b.transpose() * dm(&c.disp_scatter) * &b;
+        let t = &cross_db * pbn.transpose();
+        cdd - &t - t.transpose() + &pbn * &sbb * pbn.transpose()
+    };
+    let mut w = DMatrix::zeros(6, r);
+    w.rows_mut(0, r).copy_from(&a);
+    w.rows_mut(r, 6 - r).copy_from(&x);
+    let mut qq = DMatrix::zeros(6, r);
+    qq.rows_mut(0, r).copy_from(&qs);
+    qq.rows_mut(r, 6 - r).copy_from(&qn);
+    let res = zzt - &w * qq.transpose() - &qq * w.transpose() + &w * &pa * w.transpose();
+    let row_dof = c.n.saturating_sub(r + c.tests.len()).max(1) as f64;
+    let row_sigma2: Vec<f64> = (0..6).map(|i| res[(i, i)].max(0.0) / row_dof).collect();
     let directions: Vec<Vec6> = (0..r).map(|k| std::array::from_fn(|i| e[(i, k)])).collect();
 
     Ok(Fit {
@@ -358,6 +379,7 @@ fn fit(prior_s: &M6, c: &Clinical, opts: &Options) -> Result<Fit> {
         qn,
         zz,
         sigma2,
+        row_sigma2,
         excitation: Excitation {
             singular_values: sv,
             rank: r,
@@ -443,7 +465,7 @@ impl Fit {
     /// `K_NN` at most `1/κ` times the prior's, and `A`, `X` close to the truth),
     /// the unexcited error cannot grow; the floor `κ S_p` keeps the completed
     /// matrix from becoming nearly singular.
-    fn projected_completion(&self) -> (M6, String) {
+    fn projected_completion(&self, kappa: f64) -> (M6, String) {
         let r = self.r;
         if r == 6 {
             return self.schur_completion();
@@ -454,7 +476,7 @@ impl Fit {
             .try_inverse()
             .unwrap_or_else(|| DMatrix::zeros(r, r));
         let h = &self.x * a_inv * self.x.transpose();
-        let base = &h + self.prior_schur() * PROJECTION_KAPPA;
+        let base = &h + self.prior_schur() * kappa;
         let res = &self.dp - &base;
         let er = SymmetricEigen::new((&res + res.transpose()) * 0.5);
         let raised = er.eigenvalues.iter().filter(|v| **v < 0.0).count();
@@ -490,7 +512,7 @@ impl Fit {
 
 /// Floor of the unexcited Schur complement in the projected completion, as a
 /// fraction of the prior's (Loewner order).
-pub const PROJECTION_KAPPA: f64 = 0.5;
+pub const PROJECTION_KAPPA: f64 = 0.1;
 
 fn pd_floor(prior_s: &M6) -> f64 {
     0.5 * min_eigenvalue(prior_s)
@@ -512,7 +534,7 @@ pub fn personalise(
     let floor = pd_floor(&ps);
     let mut shrinkage_t = None;
     let (cs, pd_step) = match opts.estimator {
-        Estimator::RegularisedLs => f.projected_completion(),
+        Estimator::RegularisedLs => f.projected_completion(opts.projection_kappa),
         Estimator::RegularisedLsBacktrack => {
             let target = f.assemble(&f.a, &f.x, &f.dp);
             if min_eigenvalue(&target) >= floor {
@@ -592,21 +614,26 @@ pub fn personalise(
     let gdiag = [1.0, 1.0, 1.0, opts.ell_mm, opts.ell_mm, opts.ell_mm];
     for i in 0..6 {
         for j in 0..6 {
-            let hit = ex.iter().find(|a| a.index() == j || a.index() == i);
-            if let Some(axis) = hit {
-                identified[i][j] = true;
-                if let Some(pinv) = &pa_inv {
-                    // Column k of E closest to the excited axis.
-                    let k = (0..f.r)
-                        .max_by(|&p, &q| {
-                            f.b[(axis.index(), p)]
-                                .abs()
-                                .total_cmp(&f.b[(axis.index(), q)].abs())
-                        })
-                        .unwrap_or(0);
-                    let v = f.sigma2 * pinv[(k, k)];
-                    se[i][j] = Some(v.max(0.0).sqrt() / (gdiag[i] * gdiag[j]));
-                }
+            // The excited axis of the pair (the column if it is excited) and the other one.
+            let (col, row) = if ex.iter().any(|a| a.index() == j) {
+                (j, i)
+            } else if ex.iter().any(|a| a.index() == i) {
+                (i, j)
+            } else {
+                continue;
+            };
+            identified[i][j] = true;
+            if let Some(pinv) = &pa_inv {
+                let argmax = |axis: usize, range: std::ops::Range<usize>| {
+                    range
+                        .max_by(|&p, &q| f.b[(axis, p)].abs().total_cmp(&f.b[(axis, q)].abs()))
+                        .unwrap_or(0)
+                };
+                // Excited column k of E, and the B-basis row of the other axis.
+                let k = argmax(col, 0..f.r);
+                let rb = argmax(row, 0..6);
+                let v = f.row_sigma2[rb] * pinv[(k, k)];
+                se[i][j] = Some(v.max(0.0).sqrt() / (gdiag[i] * gdiag[j]));
             }
         }
     }

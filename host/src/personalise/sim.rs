@@ -214,6 +214,8 @@ pub struct BenchConfig {
     pub flexion_deg: f64,
     /// Noise levels.
     pub noise: Noise,
+    /// Options (the estimator field is overridden per row).
+    pub options: Options,
 }
 
 /// One row of the benchmark table.
@@ -282,7 +284,7 @@ pub fn benchmark(cfg: &BenchConfig) -> Result<Vec<BenchRow>> {
             for (k, est) in Estimator::ALL.into_iter().enumerate() {
                 let opts = Options {
                     estimator: est,
-                    ..Options::default()
+                    ..cfg.options
                 };
                 let p = personalise(&cfg.prior, &clin, None, &opts)?;
                 let (ea, ua) = split_error(&(scale_compliance(&p.compliance, ell) - ts), &axes);

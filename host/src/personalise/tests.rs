@@ -201,6 +201,7 @@ fn schur_completion_can_worsen_unexcited_terms() {
         prior,
         flexion_deg: 30.0,
         noise: Noise::default(),
+        options: Options::default(),
     })
     .unwrap();
     let worst = rows
@@ -236,5 +237,60 @@ proptest::proptest! {
             let p = personalise(&prior, &c, None, &Options { estimator: est, ..Options::default() }).unwrap();
             proptest::prop_assert!(crate::spd::is_spd(&p.compliance), "{:?}", est);
         }
+    }
+}
+
+/// Monte Carlo check of the standard errors: nominal 95% intervals
+/// (± 1.96 SE) of the identified terms of a Lachman personalisation must cover
+/// the truth about 95% of the time (here: between 90% and 99% of 1200 intervals).
+#[test]
+fn standard_errors_cover_the_truth_about_95_percent() {
+    let prior = prior30();
+    let truth = random_specimen(&prior, 0.3, &mut Rng::new(2024));
+    let mut rng = Rng::new(77);
+    let (mut hit, mut total) = (0, 0);
+    for _ in 0..200 {
+        let tests = simulate(&truth, TestSet::Lachman, &Noise::default(), 30.0, &mut rng);
+        let (c, _) = collect(&tests, 80.0).unwrap();
+        let p = personalise(&prior, &c, None, &Options::default()).unwrap();
+        for i in 0..6 {
+            let se = p.standard_error[i][0].expect("identified term has an SE");
+            total += 1;
+            if (p.compliance[(i, 0)] - truth[(i, 0)]).abs() <= 1.96 * se {
+                hit += 1;
+            }
+        }
+    }
+    let cov = hit as f64 / total as f64;
+    assert!(
+        (0.90..=0.99).contains(&cov),
+        "coverage {cov} ({hit}/{total})"
+    );
+}
+
+/// The thesis's own two states as prior and truth: personalise the intact
+/// 30 deg matrix with clinical tests simulated on the published ACL-deficient
+/// 30 deg matrix (same specimen). Excited terms must improve ≥ 10×, unexcited
+/// terms must not get worse.
+#[test]
+fn intact_prior_moves_toward_the_published_acl_deficient_knee() {
+    let m = crate::population::PopulationModel::shipped().unwrap();
+    let prior = m.prior("intact", 30.0).unwrap().compliance;
+    let acl = m.prior("acl_deficient", 30.0).unwrap().compliance;
+    for set in TestSet::ALL {
+        let tests = simulate(&acl, set, &Noise::default(), 30.0, &mut Rng::new(5));
+        let (c, _) = collect(&tests, 80.0).unwrap();
+        let p = personalise(&prior, &c, None, &Options::default()).unwrap();
+        let ts = crate::spd::scale_compliance(&acl, 80.0);
+        let (eb, ub) = split_error(
+            &(crate::spd::scale_compliance(&prior, 80.0) - ts),
+            &set.axes(),
+        );
+        let (ea, ua) = split_error(
+            &(crate::spd::scale_compliance(&p.compliance, 80.0) - ts),
+            &set.axes(),
+        );
+        assert!(ea < 0.1 * eb, "{set:?}: excited {ea} vs {eb}");
+        assert!(ua <= ub, "{set:?}: unexcited {ua} vs {ub}");
     }
 }
