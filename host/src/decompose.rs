@@ -33,6 +33,10 @@ pub const DEFAULT_GAP_THRESHOLD: f64 = 0.05;
 /// principal value is treated as zero (rank deficiency).
 pub const RANK_TOLERANCE: f64 = 1e-10;
 
+/// Screw values below this fraction of the largest are flagged in the text:
+/// `aᵢ = C12 uᵢ / cᵢ` divides by them, so noise in `C12` is amplified.
+pub const SMALL_VALUE_REL: f64 = 1e-3;
+
 /// Which matrix was decomposed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -439,6 +443,12 @@ pub fn format_text(pad: &Pad) -> String {
                 match (sp.position_mm, sp.pitch) {
                     (Some(p), Some(h)) => {
                         let _ = write!(s, "position {} mm, pitch {:.3} mm/rad", v3(&p), h);
+                        if sp.value < SMALL_VALUE_REL * pad.screw[0].value {
+                            let _ = write!(
+                                s,
+                                " (small compliance: position and pitch are sensitive to noise)"
+                            );
+                        }
                     }
                     _ => {
                         let _ = write!(s, "rigid: no position or pitch");

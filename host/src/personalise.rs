@@ -10,10 +10,17 @@
 //! `D = NᵀC̃N` is not.
 //!
 //! Estimators (all start from the same symmetric least-squares fit of `A`, `X`
-//! to the per-test-centred samples, with a weak ridge toward the prior):
-//! * [`Estimator::RegularisedLs`]: `D` stays at the prior; positive definiteness
-//!   by stepping back along the straight line toward the prior (convex, so a PD
-//!   point exists) — the unexcited block is never changed.
+//! to the per-test-centred samples, with a weak ridge toward the prior; stray
+//! loads on unexcited axes are answered with the prior's prediction):
+//! * [`Estimator::RegularisedLs`] (**default**): `D` stays at the prior unless the
+//!   completion would not be positive definite; then `D` moves by the smallest
+//!   Frobenius change that makes its Schur complement at least `κ` times the
+//!   prior's (a projection onto a convex set, so the unexcited error cannot grow
+//!   when the truth lies in that set).
+//! * [`Estimator::RegularisedLsBacktrack`]: the same fit made PD by stepping back
+//!   along the straight line toward the prior (convex, so a PD point exists); the
+//!   unexcited block never changes, but the excited terms give back most of
+//!   what the data said.
 //! * [`Estimator::SchurCompletion`]: `D = X A⁻¹ Xᵀ + (prior Schur complement)`,
 //!   i.e. the prior's stiffness of the unexcited DoFs with the excited ones held
 //!   (`K_NN`) is kept; PD whenever `A` is (eigenvalues of `A` floored).
@@ -21,7 +28,14 @@
 //!   toward the Schur completion, stopped at the `t` that balances the data misfit
 //!   against the geodesic distance travelled (scaled by the population dispersion).
 //!
-//! The default is chosen by the benchmark in [`benchmark`] (see `benches/personalise.rs`).
+//! The benchmark (`benches/personalise.rs`, 100 simulated specimens per test set)
+//! chose the default: all but the back-tracking cut the excited error 25–250×;
+//! only the two regularised-LS variants never made the unexcited terms worse
+//! (the Schur completion is better on average there and in affine-invariant
+//! distance, but up to 9× worse for single specimens). The shrinkage stops at
+//! `t ≈ 1` with the thesis's load levels: clinical data are precise where they
+//! excite. Its price: the completed matrix can be much further from the truth in
+//! the affine-invariant metric (i.e. as a stiffness) than the Schur completion.
 
 use crate::dataset::{Dataset, MatrixRecord, Provenance, Source, TestData, Units};
 use crate::decompose::{

@@ -306,3 +306,57 @@ fn population_build_reproduces_the_shipped_model() {
     let (ok, stdout, _) = laxity(&["population", "show", out.to_str().unwrap()]);
     assert!(ok && stdout.contains("unknown (one matrix)"));
 }
+
+#[test]
+fn personalise_and_clinical_read_a_session_file() {
+    // The CSV goes through `laxity import` (engineer D's session format); the
+    // session header supplies side and condition.
+    let dir = tmpdir("session");
+    let prior = PopulationModel::shipped()
+        .unwrap()
+        .prior("intact", 30.0)
+        .unwrap()
+        .compliance;
+    let truth = random_specimen(&prior, 0.2, &mut Rng::new(8));
+    let csv = dir.join("tests.csv");
+    write_tests(&csv, &truth, TestSet::Lachman, 9);
+    let session = dir.join("s.lxs");
+    let key = dir.join("subject.key");
+    let (ok, _, err) = laxity(&[
+        "import",
+        csv.to_str().unwrap(),
+        "--out",
+        session.to_str().unwrap(),
+        "--subject",
+        "sim-1",
+        "--side",
+        "left",
+        "--condition",
+        "intact",
+        "--key-file",
+        key.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let pop = population_path();
+    let (ok, stdout, err) = laxity(&[
+        "personalise",
+        "--population",
+        &pop,
+        "--session",
+        session.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["matrix"]["condition"], "intact");
+    assert_eq!(v["excitation"]["excited_axes"][0], "AP");
+    let c00 = v["matrix"]["compliance"][0][0].as_f64().unwrap();
+    assert!(
+        (c00 - truth[(0, 0)]).abs() < 0.05 * truth[(0, 0)],
+        "{c00} vs {}",
+        truth[(0, 0)]
+    );
+    let (ok, stdout, err) = laxity(&["clinical", session.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(stdout.starts_with("left knee:"), "{stdout}");
+}
