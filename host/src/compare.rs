@@ -432,6 +432,7 @@ mod tests {
             identified: [[false; 6]; 6],
             standard_error: [[None; 6]; 6],
             provenance: Provenance::default(),
+            notes: vec![],
         };
         assert_eq!(case_of(&rec), Case::Lachman);
         rec.identified_directions = vec![[0.0, 0.0, 0.0, 0.6, 0.8, 0.0]];

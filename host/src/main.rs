@@ -33,9 +33,24 @@ const COMMANDS: &[Entry] = &[
         laxity_host::export::cmd_export,
     ),
     (
+        "simulate",
+        "simulate the thesis protocols on a virtual knee (session or CSV)",
+        laxity_host::simulate::cli::cmd,
+    ),
+    (
         "import",
         "turn a plain CSV of another rig into a session",
         laxity_host::export::cmd_import,
+    ),
+    (
+        "fit",
+        "fit compliance matrices (per condition and flexion) from sessions or CSV",
+        laxity_host::fit::cli::cmd_fit,
+    ),
+    (
+        "validate",
+        "cross-validate matrices and predict force-control tests",
+        laxity_host::validate::cmd_validate,
     ),
     (
         "decompose",

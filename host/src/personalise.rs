@@ -834,6 +834,22 @@ pub fn to_record(
         identified: p.identified,
         standard_error: p.standard_error,
         provenance: Provenance::new(inputs, params),
+        notes: {
+            let mut n = vec![format!(
+                "personalised from clinical tests: {} excited load direction(s); axes fully excited: {}",
+                p.excitation.rank,
+                if p.excitation.excited_axes.is_empty() {
+                    "none".to_string()
+                } else {
+                    p.excitation.excited_axes.iter().map(|a| a.name()).collect::<Vec<_>>().join(", ")
+                }
+            )];
+            n.push(format!(
+                "terms not marked identified are NOT measured: they come from the population prior ({prior_how}) or from the positive-definiteness step"
+            ));
+            n.push(format!("positive-definiteness step: {}", p.pd_step));
+            n
+        },
     }
 }
 

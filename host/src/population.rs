@@ -193,6 +193,13 @@ pub fn read_thesis_tables(path: &Path, ell_mm: f64) -> Result<Vec<RepairedTable>
                     format!("repair_distance_scaled_mm_per_n={:.6e}", r.distance),
                 ],
             ),
+            notes: vec![
+                "published table of one specimen (thesis Tables 4.2-4.5), not fitted by this software".into(),
+                format!(
+                    "repaired to the nearest SPD matrix in scaled coordinates: moved {:.3e} mm/N (smallest eigenvalue before {:.3e} mm/N)",
+                    r.distance, r.min_eigenvalue_before
+                ),
+            ],
         };
         out.push(RepairedTable {
             record: rec,
@@ -585,6 +592,7 @@ mod tests {
             identified: [[true; 6]; 6],
             standard_error: [[None; 6]; 6],
             provenance: Provenance::default(),
+            notes: vec![],
         }
     }
 

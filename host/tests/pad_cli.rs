@@ -78,6 +78,7 @@ fn record_json(
         identified: [[identified; 6]; 6],
         standard_error: [[None; 6]; 6],
         provenance: Provenance::default(),
+        notes: vec![],
     };
     serde_json::to_string(&r).unwrap()
 }
