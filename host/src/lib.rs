@@ -6,14 +6,19 @@
 #![deny(missing_docs)]
 
 pub mod acquire;
+pub mod clinical;
+pub mod compare;
 pub mod csv;
 pub mod dataset;
+pub mod decompose;
 pub mod demo;
 pub mod error;
 pub mod export;
 pub mod fit;
 pub mod flash;
 pub mod inspect;
+pub mod personalise;
+pub mod population;
 pub mod ports;
 pub mod preprocess;
 pub mod pseudonym;
@@ -22,4 +27,5 @@ pub mod session;
 pub mod simulate;
 pub mod spd;
 pub mod specimen;
+pub mod stats;
 pub mod validate;

@@ -62,6 +62,31 @@ const COMMANDS: &[Entry] = &[
         "cross-validate matrices and predict force-control tests",
         laxity_host::validate::cmd_validate,
     ),
+    (
+        "decompose",
+        "principal axes decomposition of a matrix file",
+        laxity_host::decompose::cmd,
+    ),
+    (
+        "population",
+        "build or show a population model (Karcher mean per flexion)",
+        laxity_host::population::cmd,
+    ),
+    (
+        "personalise",
+        "personalise a population prior with Lachman / pivot-shift tests",
+        laxity_host::personalise::cmd,
+    ),
+    (
+        "compare",
+        "Bland–Altman of clinical-test vs 6-DoF matrices (terms, PAD)",
+        laxity_host::compare::cmd,
+    ),
+    (
+        "clinical",
+        "Lachman numbers: ATT at 67/89/134 N and max, compliance index, SSD",
+        laxity_host::clinical::cmd,
+    ),
 ];
 
 fn cmd_version(_: lexopt::Parser) -> Result<()> {

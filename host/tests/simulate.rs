@@ -554,16 +554,15 @@ fn sensors_quantise_loads_at_the_thesis_resolution() {
     let t = &s.tests[0];
     let mut distinct = std::collections::BTreeSet::new();
     for f in &t.load {
-        for k in 0..3 {
-            let q = f[k] / 3.0;
+        for v in &f[0..3] {
+            let q = v / 3.0;
             assert!(
                 (q - q.round()).abs() < 1e-9,
-                "{} N is not a multiple of 3 N",
-                f[k]
+                "{v} N is not a multiple of 3 N"
             );
         }
-        for k in 3..6 {
-            let q = f[k] / 200.0;
+        for v in &f[3..6] {
+            let q = v / 200.0;
             assert!((q - q.round()).abs() < 1e-9);
         }
         distinct.insert((f[0] / 3.0).round() as i64);
