@@ -7,4 +7,5 @@
 
 pub mod dataset;
 pub mod error;
+pub mod report;
 pub mod spd;

@@ -10,7 +10,14 @@ use std::process::ExitCode;
 type Entry = (&'static str, &'static str, fn(lexopt::Parser) -> Result<()>);
 
 /// Every subcommand, in data-flow order.
-const COMMANDS: &[Entry] = &[("version", "print the version and protocol", cmd_version)];
+const COMMANDS: &[Entry] = &[
+    ("version", "print the version and protocol", cmd_version),
+    (
+        "report",
+        "write a self-contained HTML report with plots",
+        laxity_host::report::cmd_report,
+    ),
+];
 
 fn cmd_version(_: lexopt::Parser) -> Result<()> {
     println!(

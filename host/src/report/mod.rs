@@ -1,0 +1,986 @@
+//! `laxity report`: one self-contained HTML page with SVG plots of everything
+//! the pipeline produced: load–displacement curves, QC, compliance matrices,
+//! cross-validation, Bland–Altman agreement, PAD springs, clinical numbers and
+//! the provenance of every input.
+//!
+//! Layers: [`plots`] draws figures from plain data structs (display units,
+//! labelled axes); [`ReportData`] gathers those structs; [`build_page`] turns
+//! them into a [`html::Page`]; [`html::render`] writes the HTML. The builders
+//! here ([`load_curves`], [`matrix_figure`], ...) fill the structs from the
+//! pipeline's own types, converting internal units (mm, rad, N, N·mm) to the
+//! display units (mm, deg, N, N·m) at this edge only.
+
+pub mod font;
+pub mod html;
+pub mod plots;
+pub mod svg;
+
+use crate::dataset::{Dataset, MatrixRecord, Source, TestData};
+use crate::error::{Error, Result};
+use html::{Block, Cell, Figure, Page, Section, Table};
+use laxity_shared::units::{Axis, TestKind};
+use plots::{
+    BarPlot, BlandAltmanPlot, CurvePlot, MatrixFigure, RefLine, ScatterPlot, Series, SpringFigure,
+};
+use std::path::{Path, PathBuf};
+use svg::{fmt_short, fmt_sig};
+
+/// The KT-1000 force cues of the Lachman test (N): 15, 20 and 30 lb
+/// (`notes/clinical.md`).
+pub const LACHMAN_FORCES_N: [f64; 3] = [67.0, 89.0, 134.0];
+
+/// Side-to-side difference drawn as the reference line of the SSD chart (mm):
+/// KT-1000, normal right–left SSD < 3 mm in 98 % of people at 89 N.
+pub const SSD_REFERENCE_MM: f64 = 3.0;
+
+/// Literature thresholds shown next to the clinical numbers, as references only.
+pub const CLINICAL_REFERENCES: [&str; 4] = [
+    "KT-1000 at 89 N: right–left SSD < 3 mm in 98 % of uninjured people; SSD ≥ 3 mm at manual maximum in 95–99 % of ACL ruptures.",
+    "KT-1000 compliance index ATT(89 N) − ATT(67 N): normal mean 0.87 mm, 95 % of normal knees ≤ 1.8 mm.",
+    "IKDC Lachman grading of SSD: normal −1 to 2 mm, nearly normal 3–5 mm, abnormal 6–10 mm, severely abnormal > 10 mm.",
+    "GNRB at 20° flexion: SSD 2.5 mm at 250 N best separated partial tears.",
+];
+
+/// ATT at one force level, both knees.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClinicalLevel {
+    /// Anterior force (N).
+    pub force_n: f64,
+    /// ATT of the reference knee (mm), `None` when the test did not reach the force.
+    pub att_reference_mm: Option<f64>,
+    /// ATT of the other knee (mm).
+    pub att_other_mm: Option<f64>,
+}
+
+/// The clinical Lachman numbers of one flexion angle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClinicalNumbers {
+    /// Flexion angle of the test (deg).
+    pub flexion_deg: f64,
+    /// Label of the reference (healthy or left) knee (`"left, intact"`).
+    pub reference_label: String,
+    /// Label of the other (injured or right) knee.
+    pub other_label: String,
+    /// ATT per force level.
+    pub levels: Vec<ClinicalLevel>,
+    /// Extra rows (rotation at a stated torque ...): name, reference, other, unit.
+    pub extra: Vec<(String, Option<f64>, Option<f64>, String)>,
+}
+
+impl ClinicalNumbers {
+    /// SSD = other − reference (mm) at each level, where both are known.
+    pub fn ssd(&self) -> Vec<Option<f64>> {
+        self.levels
+            .iter()
+            .map(|l| match (l.att_reference_mm, l.att_other_mm) {
+                (Some(a), Some(b)) => Some(b - a),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// KT-1000 compliance index ATT(89 N) − ATT(67 N) of (reference, other), mm.
+    pub fn compliance_index(&self) -> (Option<f64>, Option<f64>) {
+        let at = |f: f64| self.levels.iter().find(|l| (l.force_n - f).abs() < 1e-9);
+        match (at(67.0), at(89.0)) {
+            (Some(a), Some(b)) => (
+                b.att_reference_mm
+                    .zip(a.att_reference_mm)
+                    .map(|(x, y)| x - y),
+                b.att_other_mm.zip(a.att_other_mm).map(|(x, y)| x - y),
+            ),
+            _ => (None, None),
+        }
+    }
+}
+
+/// One input and where it came from.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ProvenanceEntry {
+    /// What it is (`"session"`, `"matrix file"`, `"simulation"`).
+    pub role: String,
+    /// Path or description.
+    pub path: String,
+    /// SHA-256 (hex), empty for in-memory inputs.
+    pub sha256: String,
+    /// Software version and parameters, `key=value` separated by `; `.
+    pub detail: String,
+}
+
+/// Everything a report shows, as plain data. Empty parts are stated as missing
+/// in the page, never filled with placeholders.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReportData {
+    /// Page title.
+    pub title: String,
+    /// Header lines (`"subject"`, `"S01, left, intact"`).
+    pub summary: Vec<(String, String)>,
+    /// Load–displacement plots.
+    pub load_curves: Vec<CurvePlot>,
+    /// QC / pre-processing table.
+    pub qc: Option<Table>,
+    /// Compliance-matrix heatmaps, with a note per matrix (method, rank).
+    pub matrices: Vec<(MatrixFigure, String)>,
+    /// Cross-validation scatters with captions.
+    pub cross_validation: Vec<(ScatterPlot, String)>,
+    /// Cross-validation summary table.
+    pub cv_table: Option<Table>,
+    /// Bland–Altman plots with captions.
+    pub bland_altman: Vec<(BlandAltmanPlot, String)>,
+    /// Bland–Altman summary table.
+    pub ba_table: Option<Table>,
+    /// PAD spring figures.
+    pub springs: Vec<SpringFigure>,
+    /// Clinical numbers per flexion angle.
+    pub clinical: Vec<ClinicalNumbers>,
+    /// Every input.
+    pub provenance: Vec<ProvenanceEntry>,
+    /// Why a part is empty, by section id (`"clinical"`, `"springs"`, ...).
+    pub missing_reasons: Vec<(String, String)>,
+}
+
+impl ReportData {
+    fn reason(&self, id: &str, default: &str) -> String {
+        self.missing_reasons
+            .iter()
+            .find(|(k, _)| k == id)
+            .map(|(_, v)| v.clone())
+            .unwrap_or_else(|| default.to_string())
+    }
+}
+
+fn figure(id: &str, kind: &str, title: &str, caption: &str, svg: String) -> Block {
+    Block::Figure(Figure {
+        id: id.to_string(),
+        kind: kind.to_string(),
+        title: title.to_string(),
+        caption: caption.to_string(),
+        svg,
+    })
+}
+
+fn opt_mm(v: Option<f64>) -> Cell {
+    match v {
+        Some(v) => Cell::num(svg::minus(format!("{v:.1}"))),
+        None => Cell::muted("not reached"),
+    }
+}
+
+/// The page for these data: sections in clinical-first order.
+pub fn build_page(d: &ReportData) -> Page {
+    let mut sections = Vec::new();
+
+    // Clinical numbers.
+    let mut s = Section {
+        id: "clinical".into(),
+        title: "Clinical numbers".into(),
+        intro: vec![
+            "Anterior tibial translation (ATT) of the Lachman test at the KT-1000 force cues, relative to the start of each test, and the side-to-side difference (SSD). Literature thresholds are listed as references beside the numbers; they are not a diagnosis.".into(),
+        ],
+        ..Default::default()
+    };
+    for (k, c) in d.clinical.iter().enumerate() {
+        let ssd = c.ssd();
+        let refs = [
+            "IKDC: normal −1 to 2 mm",
+            "KT-1000: SSD < 3 mm in 98 % of normals",
+            "IKDC: nearly normal 3–5 mm",
+        ];
+        let mut rows: Vec<Vec<Cell>> = c
+            .levels
+            .iter()
+            .zip(&ssd)
+            .enumerate()
+            .map(|(i, (l, s))| {
+                vec![
+                    Cell::text(format!("ATT at {} N", fmt_short(l.force_n))),
+                    opt_mm(l.att_reference_mm),
+                    opt_mm(l.att_other_mm),
+                    match s {
+                        Some(v) => Cell::num(svg::minus(format!("{v:.1}"))),
+                        None => Cell::muted("–"),
+                    },
+                    Cell::muted(if (l.force_n - 89.0).abs() < 1e-9 {
+                        refs[1]
+                    } else if i == 0 {
+                        refs[0]
+                    } else {
+                        refs[2]
+                    }),
+                ]
+            })
+            .collect();
+        let (ci_a, ci_b) = c.compliance_index();
+        rows.push(vec![
+            Cell::text("compliance index ATT(89 N) − ATT(67 N)"),
+            opt_mm(ci_a),
+            opt_mm(ci_b),
+            Cell::muted("–"),
+            Cell::muted("KT-1000: normal mean 0.87 mm, 95 % ≤ 1.8 mm"),
+        ]);
+        for (name, a, b, unit) in &c.extra {
+            let f = |v: &Option<f64>| match v {
+                Some(v) => Cell::num(svg::minus(format!("{v:.1}"))),
+                None => Cell::muted("not measured"),
+            };
+            rows.push(vec![
+                Cell::text(format!("{name} ({unit})")),
+                f(a),
+                f(b),
+                match (a, b) {
+                    (Some(a), Some(b)) => Cell::num(svg::minus(format!("{:.1}", b - a))),
+                    _ => Cell::muted("–"),
+                },
+                Cell::muted("–"),
+            ]);
+        }
+        s.blocks.push(Block::Table(Table {
+            caption: format!("Lachman at {}° flexion", fmt_short(c.flexion_deg)),
+            header: vec![
+                "quantity".into(),
+                format!("{} (mm)", c.reference_label),
+                format!("{} (mm)", c.other_label),
+                "SSD (mm)".into(),
+                "literature reference (not a diagnosis)".into(),
+            ],
+            rows,
+            notes: vec![format!("SSD = {} − {}.", c.other_label, c.reference_label)],
+        }));
+        let bars = BarPlot {
+            id: format!("ssd-{k}"),
+            title: format!("SSD at {}° flexion", fmt_short(c.flexion_deg)),
+            x_label: "anterior force (N)".into(),
+            y_label: "SSD (mm)".into(),
+            bars: c
+                .levels
+                .iter()
+                .zip(&ssd)
+                .map(|(l, s)| (format!("{} N", fmt_short(l.force_n)), *s))
+                .collect(),
+            reference: Some(RefLine {
+                value: SSD_REFERENCE_MM,
+                label: "3 mm (KT-1000 reference)".into(),
+            }),
+        };
+        s.blocks.push(figure(
+            &bars.id,
+            "bars",
+            &bars.title,
+            &format!(
+                "SSD = {} − {}; dashed: 3 mm literature reference, not a diagnostic cut-off",
+                c.other_label, c.reference_label
+            ),
+            plots::bars(&bars),
+        ));
+    }
+    if d.clinical.is_empty() {
+        s.missing = Some(d.reason("clinical", "no Lachman test among the inputs"));
+    } else {
+        s.blocks.push(Block::Note(format!(
+            "References: {}",
+            CLINICAL_REFERENCES.join(" ")
+        )));
+    }
+    sections.push(s);
+
+    // Load–displacement curves and QC.
+    let mut s = Section {
+        id: "curves".into(),
+        title: "Load–displacement curves".into(),
+        intro: vec!["Each test's load on its driven axis against the displacement on that axis, relative to the test's first sample. Knees and conditions tested at the same flexion angle are overlaid; on Lachman plots the 67, 89 and 134 N cues are marked, with a ring where each curve first reaches them.".into()],
+        ..Default::default()
+    };
+    for p in &d.load_curves {
+        s.blocks.push(figure(
+            &p.id,
+            "curves",
+            &p.title,
+            &format!("{} curve(s)", p.series.len()),
+            plots::curves(p),
+        ));
+    }
+    if d.load_curves.is_empty() {
+        s.missing = Some(d.reason("curves", "no test data among the inputs"));
+    }
+    match &d.qc {
+        Some(t) => s.blocks.push(Block::Table(t.clone())),
+        None => s.blocks.push(Block::Note(format!(
+            "QC table: {}",
+            d.reason("qc", "not available for these inputs")
+        ))),
+    }
+    sections.push(s);
+
+    // Matrices.
+    let mut s = Section {
+        id: "matrices".into(),
+        title: "Compliance matrices".into(),
+        intro: vec!["Each cell is the displacement of its row per unit load of its column, in display units (mm/N, mm/(N·m), deg/N, deg/(N·m)); ± is the standard error. The colour shows the dimensionless coupling c_ij/√(c_ii c_jj) computed in internal units. Hatched terms were not identified by these data: they come from a prior or are unknown, and are not measurements.".into()],
+        ..Default::default()
+    };
+    for (m, note) in &d.matrices {
+        s.blocks
+            .push(figure(&m.id, "matrix", &m.title, note, plots::heatmap(m)));
+    }
+    if d.matrices.is_empty() {
+        s.missing = Some(d.reason("matrices", "no fitted matrix among the inputs"));
+    }
+    sections.push(s);
+
+    // Cross-validation.
+    let mut s = Section {
+        id: "validation".into(),
+        title: "Cross-validation".into(),
+        intro: vec!["Displacements predicted by matrices fitted without the held-out tests against the measured ones. Dashed: identity; orange: least-squares regression line (slope, intercept and Pearson r computed over all samples). NRMSE = RMSE / range of the measured series.".into()],
+        ..Default::default()
+    };
+    for (p, cap) in &d.cross_validation {
+        s.blocks
+            .push(figure(&p.id, "scatter", &p.title, cap, plots::scatter(p)));
+    }
+    if let Some(t) = &d.cv_table {
+        s.blocks.push(Block::Table(t.clone()));
+    }
+    if d.cross_validation.is_empty() {
+        s.missing = Some(d.reason("validation", "no cross-validation result among the inputs"));
+    }
+    sections.push(s);
+
+    // Bland–Altman.
+    let mut s = Section {
+        id: "agreement".into(),
+        title: "Agreement (Bland–Altman)".into(),
+        intro: vec!["Differences between two methods against their mean. Solid: bias; shaded: dispersion band; dashed: limits of agreement, as stated on each plot.".into()],
+        ..Default::default()
+    };
+    for (p, cap) in &d.bland_altman {
+        s.blocks.push(figure(
+            &p.id,
+            "bland-altman",
+            &p.title,
+            cap,
+            plots::bland_altman(p),
+        ));
+    }
+    if let Some(t) = &d.ba_table {
+        s.blocks.push(Block::Table(t.clone()));
+    }
+    if d.bland_altman.is_empty() {
+        s.missing = Some(d.reason("agreement", "no method comparison among the inputs"));
+    }
+    sections.push(s);
+
+    // PAD springs.
+    let mut s = Section {
+        id: "springs".into(),
+        title: "Principal-axes springs".into(),
+        intro: vec!["Principal Axes Decomposition of each compliance matrix: three screw springs (axis direction, position, pitch, rotational compliance) in series with three translational springs, drawn in the femur frame.".into()],
+        ..Default::default()
+    };
+    for f in &d.springs {
+        s.blocks
+            .push(figure(&f.id, "springs", &f.title, "", plots::springs(f)));
+        s.blocks.push(Block::Table(spring_table(f)));
+    }
+    if d.springs.is_empty() {
+        s.missing = Some(d.reason("springs", "no decomposition among the inputs"));
+    }
+    sections.push(s);
+
+    // Provenance.
+    let mut s = Section {
+        id: "provenance".into(),
+        title: "Provenance".into(),
+        intro: vec!["Every input of this report, with its SHA-256, and the software and parameters that produced derived files.".into()],
+        ..Default::default()
+    };
+    if d.provenance.is_empty() {
+        s.missing = Some("no inputs recorded".into());
+    } else {
+        s.blocks.push(Block::Table(Table {
+            caption: String::new(),
+            header: vec![
+                "input".into(),
+                "path or description".into(),
+                "SHA-256".into(),
+                "software and parameters".into(),
+            ],
+            rows: d
+                .provenance
+                .iter()
+                .map(|p| {
+                    vec![
+                        Cell::text(&p.role),
+                        Cell::code(&p.path),
+                        if p.sha256.is_empty() {
+                            Cell::muted("in memory")
+                        } else {
+                            Cell::code(&p.sha256)
+                        },
+                        Cell::text(&p.detail),
+                    ]
+                })
+                .collect(),
+            notes: vec![],
+        }));
+    }
+    sections.push(s);
+
+    Page {
+        title: d.title.clone(),
+        summary: d.summary.clone(),
+        notice: "Measurements, not diagnoses: literature thresholds appear as references next to the numbers. Terms the data did not determine are marked as such.".into(),
+        sections,
+    }
+}
+
+fn spring_table(f: &SpringFigure) -> Table {
+    let v3 =
+        |v: [f64; 3], d: usize| svg::minus(format!("({:.d$}, {:.d$}, {:.d$})", v[0], v[1], v[2]));
+    Table {
+        caption: format!("{}: springs", f.title),
+        header: vec![
+            "spring".into(),
+            "kind".into(),
+            "compliance".into(),
+            "direction (x, y, z)".into(),
+            "position (mm)".into(),
+            "pitch (mm/deg)".into(),
+        ],
+        rows: f
+            .springs
+            .iter()
+            .map(|s| {
+                vec![
+                    Cell::text(&s.label),
+                    Cell::text(if s.rotational { "screw" } else { "translational" }),
+                    Cell::num(format!("{} {}", fmt_sig(s.compliance, 3), s.compliance_unit)),
+                    Cell::num(v3(s.direction, 3)),
+                    if s.rotational {
+                        Cell::num(v3(s.position_mm, 1))
+                    } else {
+                        Cell::muted("–")
+                    },
+                    match s.pitch_mm_per_deg {
+                        Some(p) => Cell::num(fmt_sig(p, 3)),
+                        None => Cell::muted("–"),
+                    },
+                ]
+            })
+            .collect(),
+        notes: vec!["x anterior, y proximal, z to the subject's right (femur frame, origin between the epicondyles).".into()],
+    }
+}
+
+/// The page written to `DIR/report.html`; returns the path.
+pub fn write(dir: &Path, data: &ReportData) -> Result<PathBuf> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
+    let path = dir.join("report.html");
+    let html = html::render(&build_page(data));
+    std::fs::write(&path, html).map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
+    Ok(path)
+}
+
+// ---------------------------------------------------------------------------
+// Builders from the pipeline's types.
+
+/// Axis whose load and displacement a test's curve shows.
+pub fn curve_axis(kind: TestKind) -> Axis {
+    match kind {
+        TestKind::SingleDof { axis, .. } => axis,
+        TestKind::Lachman => Axis::AP,
+        TestKind::PivotShift => Axis::IE,
+    }
+}
+
+/// `"left knee, intact"` (with the pseudonym when `with_subject`).
+pub fn knee_label(d: &Dataset, with_subject: bool) -> String {
+    let side = d
+        .subject
+        .side
+        .map(|s| format!("{} knee", s.name()))
+        .unwrap_or_else(|| "knee (side unknown)".into());
+    let cond = if d.subject.condition.is_empty() {
+        "condition not stated".to_string()
+    } else {
+        d.subject.condition.clone()
+    };
+    if with_subject && !d.subject.pseudonym.is_empty() {
+        format!("{}: {side}, {cond}", d.subject.pseudonym)
+    } else {
+        format!("{side}, {cond}")
+    }
+}
+
+/// Load (display units) against displacement relative to the first sample
+/// (display units) on `axis`.
+pub fn curve_points(t: &TestData, axis: Axis) -> Vec<(f64, f64)> {
+    let i = axis.index();
+    let Some(x0) = t.displacement.first().map(|d| d[i]) else {
+        return Vec::new();
+    };
+    t.load
+        .iter()
+        .zip(&t.displacement)
+        .map(|(f, d)| {
+            (
+                axis.display_load(f[i]),
+                axis.display_displacement(d[i] - x0),
+            )
+        })
+        .collect()
+}
+
+fn slug(s: &str) -> String {
+    let mut out = String::new();
+    for c in s.chars() {
+        match c {
+            'a'..='z' | '0'..='9' => out.push(c),
+            'A'..='Z' => out.push(c.to_ascii_lowercase()),
+            '+' => out.push_str("pos"),
+            '-' => out.push_str("neg"),
+            _ => out.push('-'),
+        }
+    }
+    out
+}
+
+/// One plot per (test kind, flexion angle), every dataset's test of that kind
+/// and angle overlaid.
+pub fn load_curves(datasets: &[Dataset]) -> Vec<CurvePlot> {
+    let several_subjects = {
+        let mut p: Vec<&str> = datasets
+            .iter()
+            .map(|d| d.subject.pseudonym.as_str())
+            .collect();
+        p.sort();
+        p.dedup();
+        p.len() > 1
+    };
+    // Keys in first-seen order: clinical tests first, then single-DoF.
+    let mut keys: Vec<(TestKind, i64)> = Vec::new();
+    for d in datasets {
+        for t in &d.tests {
+            let k = (t.kind, (t.flexion_deg * 10.0).round() as i64);
+            if !keys.contains(&k) {
+                keys.push(k);
+            }
+        }
+    }
+    keys.sort_by_key(|(k, f)| (!k.is_clinical(), *f, *k));
+    keys.into_iter()
+        .map(|(kind, f10)| {
+            let axis = curve_axis(kind);
+            let flex = f10 as f64 / 10.0;
+            let mut series = Vec::new();
+            for d in datasets {
+                for (n, t) in d
+                    .tests
+                    .iter()
+                    .filter(|t| t.kind == kind && (t.flexion_deg * 10.0).round() as i64 == f10)
+                    .enumerate()
+                {
+                    let mut label = knee_label(d, several_subjects);
+                    if n > 0 {
+                        label.push_str(&format!(" (repeat {})", n + 1));
+                    }
+                    series.push(Series {
+                        label,
+                        points: curve_points(t, axis),
+                        dashed: n > 0,
+                    });
+                }
+            }
+            let load_name = if axis.is_translation() {
+                "force"
+            } else {
+                "moment"
+            };
+            CurvePlot {
+                id: format!("curve-{}-{}", slug(kind.label().as_str()), f10),
+                title: format!("{} at {}° flexion", kind, fmt_short(flex)),
+                x_label: format!("{} {load_name} ({})", axis, axis.display_load_unit()),
+                y_label: format!(
+                    "{} {} ({})",
+                    axis,
+                    if axis.is_translation() {
+                        "translation"
+                    } else {
+                        "rotation"
+                    },
+                    axis.display_displacement_unit()
+                ),
+                series,
+                x_marks: if kind == TestKind::Lachman {
+                    LACHMAN_FORCES_N
+                        .iter()
+                        .map(|&v| RefLine {
+                            value: v,
+                            label: format!("{v} N"),
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                },
+            }
+        })
+        .collect()
+}
+
+/// A per-test inventory (samples, duration, ranges) for when no QC stage ran.
+pub fn test_inventory(datasets: &[Dataset]) -> Table {
+    let mut rows = Vec::new();
+    for d in datasets {
+        for t in &d.tests {
+            let axis = curve_axis(t.kind);
+            let pts = curve_points(t, axis);
+            let lr = svg::extent(pts.iter().map(|p| p.0));
+            let dr = svg::extent(pts.iter().map(|p| p.1));
+            let dur = match (t.time_s.first(), t.time_s.last()) {
+                (Some(a), Some(b)) => b - a,
+                _ => f64::NAN,
+            };
+            let range = |r: Option<(f64, f64)>, u: &str| match r {
+                Some((a, b)) => Cell::num(svg::minus(format!("{a:.1} to {b:.1} {u}"))),
+                None => Cell::muted("no samples"),
+            };
+            rows.push(vec![
+                Cell::text(knee_label(d, true)),
+                Cell::text(t.kind.to_string()),
+                Cell::num(fmt_short(t.flexion_deg)),
+                if t.is_empty() {
+                    Cell::flag("0")
+                } else {
+                    Cell::num(t.len().to_string())
+                },
+                Cell::num(fmt_sig(dur, 3)),
+                range(lr, axis.display_load_unit()),
+                range(dr, axis.display_displacement_unit()),
+            ]);
+        }
+    }
+    Table {
+        caption: "Tests in the inputs".into(),
+        header: vec![
+            "knee".into(),
+            "test".into(),
+            "flexion (deg)".into(),
+            "samples".into(),
+            "duration (s)".into(),
+            "load range on driven axis".into(),
+            "displacement range (from first sample)".into(),
+        ],
+        rows,
+        notes: vec![],
+    }
+}
+
+/// Factor from an internal compliance term `C[row][col]` to display units
+/// (row display displacement per column display load).
+pub fn compliance_display_factor(row: Axis, col: Axis) -> f64 {
+    row.display_displacement(1.0) / col.display_load(1.0)
+}
+
+/// Display unit of the compliance term `C[row][col]` (`mm/N`, `deg/(N·m)`, ...).
+pub fn compliance_display_unit(row: Axis, col: Axis) -> String {
+    let l = col.display_load_unit();
+    let l = if l.contains('·') {
+        format!("({l})")
+    } else {
+        l.to_string()
+    };
+    format!("{}/{l}", row.display_displacement_unit())
+}
+
+/// The heatmap of a fitted matrix.
+pub fn matrix_figure(rec: &MatrixRecord, id: &str) -> MatrixFigure {
+    let c = &rec.compliance;
+    let mut values = [[0.0; 6]; 6];
+    let mut se = [[None; 6]; 6];
+    let mut coupling = [[f64::NAN; 6]; 6];
+    for (i, ri) in Axis::ALL.into_iter().enumerate() {
+        for (j, cj) in Axis::ALL.into_iter().enumerate() {
+            let k = compliance_display_factor(ri, cj);
+            values[i][j] = c[i][j] * k;
+            se[i][j] = if rec.identified[i][j] {
+                rec.standard_error[i][j].map(|s| s * k)
+            } else {
+                None
+            };
+            let dd = c[i][i] * c[j][j];
+            if c[i][i] > 0.0 && c[j][j] > 0.0 && dd.is_finite() {
+                coupling[i][j] = c[i][j] / dd.sqrt();
+            }
+        }
+    }
+    MatrixFigure {
+        id: id.to_string(),
+        title: matrix_title(rec),
+        values,
+        standard_error: se,
+        identified: rec.identified,
+        coupling,
+        rows: Axis::ALL.map(|a| {
+            (
+                a.name().to_string(),
+                a.display_displacement_unit().to_string(),
+            )
+        }),
+        cols: Axis::ALL.map(|a| (a.name().to_string(), a.display_load_unit().to_string())),
+    }
+}
+
+/// `"30° flexion, acl_deficient (S01, left)"`.
+pub fn matrix_title(rec: &MatrixRecord) -> String {
+    let mut who = Vec::new();
+    if !rec.subject.pseudonym.is_empty() {
+        who.push(rec.subject.pseudonym.clone());
+    }
+    if let Some(s) = rec.subject.side {
+        who.push(s.name().to_string());
+    }
+    let who = if who.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", who.join(", "))
+    };
+    format!(
+        "{}° flexion, {}{}",
+        fmt_short(rec.flexion_deg),
+        if rec.condition.is_empty() {
+            "condition not stated"
+        } else {
+            &rec.condition
+        },
+        who
+    )
+}
+
+/// Caption of a matrix: method, identified rank and count of identified terms.
+pub fn matrix_note(rec: &MatrixRecord) -> String {
+    let n = (0..6)
+        .flat_map(|i| (i..6).map(move |j| (i, j)))
+        .filter(|&(i, j)| rec.identified[i][j])
+        .count();
+    format!(
+        "method {}; identified load subspace of rank {}; {} of 21 free terms identified",
+        rec.method, rec.identified_rank, n
+    )
+}
+
+/// Provenance entries of datasets.
+pub fn dataset_provenance(datasets: &[Dataset]) -> Vec<ProvenanceEntry> {
+    let mut out: Vec<ProvenanceEntry> = Vec::new();
+    for d in datasets {
+        for s in &d.sources {
+            let e = source_entry("test data", s, &knee_label(d, true));
+            if !out.contains(&e) {
+                out.push(e);
+            }
+        }
+    }
+    out
+}
+
+fn source_entry(role: &str, s: &Source, detail: &str) -> ProvenanceEntry {
+    ProvenanceEntry {
+        role: role.into(),
+        path: s.path.clone(),
+        sha256: s.sha256.clone(),
+        detail: detail.into(),
+    }
+}
+
+/// Provenance of a matrix file: the file itself and the inputs it names.
+pub fn matrix_provenance(path: Option<&Source>, rec: &MatrixRecord) -> Vec<ProvenanceEntry> {
+    let mut detail = rec.provenance.software_version.clone();
+    if !rec.provenance.parameters.is_empty() {
+        detail.push_str("; ");
+        detail.push_str(&rec.provenance.parameters.join("; "));
+    }
+    let mut out = Vec::new();
+    if let Some(p) = path {
+        out.push(source_entry("matrix file", p, &detail));
+    }
+    for s in &rec.provenance.inputs {
+        out.push(source_entry("input of the matrix", s, &matrix_title(rec)));
+    }
+    out
+}
+
+/// Header lines naming the subjects, sides and conditions.
+pub fn subjects_summary(datasets: &[Dataset], matrices: &[MatrixRecord]) -> Vec<(String, String)> {
+    let mut who: Vec<String> = datasets.iter().map(|d| knee_label(d, true)).collect();
+    for m in matrices {
+        let d = Dataset {
+            subject: crate::dataset::Subject {
+                condition: m.condition.clone(),
+                ..m.subject.clone()
+            },
+            ..Default::default()
+        };
+        who.push(knee_label(&d, true));
+    }
+    who.sort();
+    who.dedup();
+    vec![
+        ("knees".into(), who.join("; ")),
+        (
+            "software".into(),
+            format!("laxity-host {}", env!("CARGO_PKG_VERSION")),
+        ),
+    ]
+}
+
+/// Report data from datasets and fitted matrices alone (what every stage
+/// writes): curves, inventory, heatmaps and provenance.
+pub fn from_inputs(
+    datasets: &[Dataset],
+    matrices: &[(Option<Source>, MatrixRecord)],
+) -> ReportData {
+    let recs: Vec<MatrixRecord> = matrices.iter().map(|m| m.1.clone()).collect();
+    let mut sorted: Vec<&(Option<Source>, MatrixRecord)> = matrices.iter().collect();
+    sorted.sort_by(|a, b| {
+        let key = |r: &MatrixRecord| {
+            (
+                r.subject.pseudonym.clone(),
+                r.condition != "intact",
+                r.condition.clone(),
+            )
+        };
+        a.1.flexion_deg
+            .total_cmp(&b.1.flexion_deg)
+            .then(key(&a.1).cmp(&key(&b.1)))
+    });
+    let mut provenance = dataset_provenance(datasets);
+    for (src, rec) in matrices {
+        provenance.extend(matrix_provenance(src.as_ref(), rec));
+    }
+    ReportData {
+        title: "Knee laxity report".into(),
+        summary: subjects_summary(datasets, &recs),
+        load_curves: load_curves(datasets),
+        qc: if datasets.is_empty() {
+            None
+        } else {
+            Some(test_inventory(datasets))
+        },
+        matrices: sorted
+            .iter()
+            .enumerate()
+            .map(|(i, (_, r))| (matrix_figure(r, &format!("matrix-{i}")), matrix_note(r)))
+            .collect(),
+        provenance,
+        ..Default::default()
+    }
+}
+
+/// `laxity report INPUT... --out DIR`.
+pub fn cmd_report(mut p: lexopt::Parser) -> Result<()> {
+    use lexopt::prelude::*;
+    let mut inputs: Vec<PathBuf> = Vec::new();
+    let mut out: Option<PathBuf> = None;
+    while let Some(arg) = p.next()? {
+        match arg {
+            Long("out") | Short('o') => out = Some(p.value()?.into()),
+            Long("help") | Short('h') => {
+                println!("usage: laxity report INPUT... --out DIR\n\nINPUT: matrix JSON files written by `laxity fit`.\nWrites DIR/report.html (self-contained) and prints its path.");
+                return Ok(());
+            }
+            Value(v) => inputs.push(v.into()),
+            _ => return Err(arg.unexpected().into()),
+        }
+    }
+    let out = out.ok_or_else(|| Error::new("report: --out DIR is required"))?;
+    if inputs.is_empty() {
+        return Err(Error::new("report: give at least one INPUT file"));
+    }
+    let mut matrices = Vec::new();
+    for path in &inputs {
+        let bytes =
+            std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
+        match ext.as_str() {
+            "json" => {
+                let rec: MatrixRecord = serde_json::from_slice(&bytes)
+                    .map_err(|e| Error::line(path, e.line(), format!("not a matrix file: {e}")))?;
+                matrices.push((Some(Source::of_file(path, &bytes)), rec));
+            }
+            _ => {
+                return Err(Error::file(
+                    path,
+                    "unsupported input (expected a matrix .json file)",
+                ))
+            }
+        }
+    }
+    let data = from_inputs(&[], &matrices);
+    let path = write(&out, &data)?;
+    println!("{}", path.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn display_factors_follow_the_units() {
+        // mm/N unchanged; mm/(N·mm) → mm/(N·m) ×1000; rad/N → deg/N ×57.3;
+        // rad/(N·mm) → deg/(N·m) ×57296.
+        assert_eq!(compliance_display_factor(Axis::AP, Axis::PD), 1.0);
+        assert!((compliance_display_factor(Axis::AP, Axis::IE) - 1000.0).abs() < 1e-9);
+        assert!(
+            (compliance_display_factor(Axis::IE, Axis::AP) - 180.0 / std::f64::consts::PI).abs()
+                < 1e-9
+        );
+        assert!(
+            (compliance_display_factor(Axis::IE, Axis::FE) - 180_000.0 / std::f64::consts::PI)
+                .abs()
+                < 1e-6
+        );
+        assert_eq!(compliance_display_unit(Axis::AP, Axis::IE), "mm/(N·m)");
+        assert_eq!(compliance_display_unit(Axis::AA, Axis::ML), "deg/N");
+    }
+
+    #[test]
+    fn ssd_and_compliance_index() {
+        let c = ClinicalNumbers {
+            flexion_deg: 30.0,
+            reference_label: "a".into(),
+            other_label: "b".into(),
+            levels: vec![
+                ClinicalLevel {
+                    force_n: 67.0,
+                    att_reference_mm: Some(4.0),
+                    att_other_mm: Some(7.5),
+                },
+                ClinicalLevel {
+                    force_n: 89.0,
+                    att_reference_mm: Some(5.0),
+                    att_other_mm: Some(9.5),
+                },
+                ClinicalLevel {
+                    force_n: 134.0,
+                    att_reference_mm: Some(6.0),
+                    att_other_mm: None,
+                },
+            ],
+            extra: vec![],
+        };
+        assert_eq!(c.ssd(), vec![Some(3.5), Some(4.5), None]);
+        assert_eq!(c.compliance_index(), (Some(1.0), Some(2.0)));
+    }
+
+    #[test]
+    fn empty_parts_are_stated_as_missing() {
+        let page = build_page(&ReportData::default());
+        assert!(page.sections.iter().all(|s| s.missing.is_some()));
+        let h = html::render(&page);
+        assert!(h.contains("Not in this report: no Lachman test among the inputs"));
+    }
+}

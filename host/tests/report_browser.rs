@@ -1,0 +1,749 @@
+//! The HTML report in a real browser: headless Chromium loads the page from disk
+//! (file://), the page's inline self-check counts what each SVG figure really
+//! drew and writes it into the DOM, and `--dump-dom` hands that back. Also: no
+//! console message at all, every SVG well-formed XML, a non-trivial screenshot,
+//! a printable PDF; and negative controls showing each check can fail.
+//!
+//! Chromium is Debian's `chromium` package at `/usr/bin/chromium`, installed by
+//! `bash .ci/setup` (CI runs it). Override the path with `LAXITY_CHROMIUM`.
+
+use laxity_host::dataset::{Dataset, MatrixRecord, Provenance, Source, Subject, TestData, Units};
+use laxity_host::report::html::{self, Block, Figure, Page, Section};
+use laxity_host::report::plots::{
+    first_crossing, BlandAltmanPlot, ScatterPlot, SpringFigure, SpringLine,
+};
+use laxity_host::report::{self, ClinicalLevel, ClinicalNumbers, ReportData, LACHMAN_FORCES_N};
+use laxity_shared::units::{Axis, Direction, Side, TestKind};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn chromium() -> PathBuf {
+    let p = std::env::var_os("LAXITY_CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    assert!(
+        p.exists(),
+        "headless Chromium not found at {}: run `bash .ci/setup` (it installs the Debian package `chromium`; CI runs it), or set LAXITY_CHROMIUM",
+        p.display()
+    );
+    p
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("report_browser")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// What one Chromium run returned.
+struct Run {
+    stdout: String,
+    stderr: String,
+}
+
+/// Chromium headless with a fresh profile, no network services, on `page`.
+fn chromium_run(page: &Path, work: &Path, extra: &[String]) -> Run {
+    let profile = work.join(format!("profile-{}", extra.len()));
+    let _ = std::fs::remove_dir_all(&profile);
+    let url = format!("file://{}", page.canonicalize().unwrap().display());
+    let out = Command::new(chromium())
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-extensions",
+            "--hide-scrollbars",
+            "--enable-logging=stderr",
+            "--v=0",
+            // Let the font-load promise and the self-check finish before dumping.
+            "--virtual-time-budget=5000",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(extra)
+        .arg(&url)
+        .output()
+        .expect("cannot start chromium");
+    assert!(
+        out.status.success(),
+        "chromium failed ({}): {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Run {
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
+/// Console messages Chromium logged (`...:CONSOLE:...] "text", source: ...`).
+fn console_lines(stderr: &str) -> Vec<String> {
+    stderr
+        .lines()
+        .filter(|l| l.contains(":CONSOLE"))
+        .map(str::to_string)
+        .collect()
+}
+
+fn unescape_attr(s: &str) -> String {
+    s.replace("&quot;", "\"")
+        .replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&#39;", "'")
+        .replace("&amp;", "&")
+}
+
+/// The self-check result the page's script wrote into `#selfcheck`.
+fn self_check(dom: &str) -> serde_json::Value {
+    let at = dom
+        .find("id=\"selfcheck\"")
+        .expect("no #selfcheck element in the rendered DOM");
+    // Find the element's start and its data-result attribute.
+    let start = dom[..at].rfind('<').unwrap();
+    let end = start + dom[start..].find('>').unwrap();
+    let tag = &dom[start..end];
+    let key = "data-result=\"";
+    let k = tag
+        .find(key)
+        .unwrap_or_else(|| panic!("the self-check script did not run: {tag}"));
+    let rest = &tag[k + key.len()..];
+    let v = &rest[..rest.find('"').unwrap()];
+    serde_json::from_str(&unescape_attr(v)).expect("self-check result is not JSON")
+}
+
+/// Every `<svg ...>...</svg>` of an HTML text (the report never nests them).
+fn svgs(html: &str) -> Vec<&str> {
+    let mut out = Vec::new();
+    let mut rest = html;
+    while let Some(a) = rest.find("<svg") {
+        let b = rest[a..].find("</svg>").expect("unclosed <svg>") + a + "</svg>".len();
+        out.push(&rest[a..b]);
+        rest = &rest[b..];
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------
+// Synthetic inputs: two knees of one subject with a known, non-linear Lachman
+// response, single-DoF tests, matrices with an identified subspace, a
+// validation, an agreement study and a decomposition.
+
+/// A pseudonym full of XML specials, to prove escaping end to end.
+const NASTY: &str = "S<01> & \"K\" 'x'";
+
+fn ramp(peak: f64, n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / (n - 1) as f64;
+            peak * if t < 0.5 { 2.0 * t } else { 2.0 - 2.0 * t }
+        })
+        .collect()
+}
+
+/// Lachman: ATT = a (1 − exp(−F/60 N)) + 0.01 F, plus hysteresis on unloading.
+fn lachman(a_mm: f64, flexion: f64) -> TestData {
+    let f = ramp(150.0, 301);
+    let n = f.len();
+    let load = f.iter().map(|&f| [f, 0.0, 0.0, 0.0, 0.0, 0.0]).collect();
+    let displacement = f
+        .iter()
+        .enumerate()
+        .map(|(i, &f)| {
+            let hyst = if i > n / 2 {
+                0.6 * (f / 150.0) * (1.0 - f / 150.0) * 4.0
+            } else {
+                0.0
+            };
+            [
+                a_mm * (1.0 - (-f / 60.0).exp()) + 0.01 * f + hyst + 1.5,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                -0.52,
+            ]
+        })
+        .collect();
+    TestData {
+        kind: TestKind::Lachman,
+        flexion_deg: flexion,
+        time_s: (0..n).map(|i| i as f64 * 0.02).collect(),
+        load,
+        displacement,
+        origin: "synthetic".into(),
+    }
+}
+
+fn single(axis: Axis, c: f64, peak: f64) -> TestData {
+    let f = ramp(peak, 201);
+    let i = axis.index();
+    let load = f
+        .iter()
+        .map(|&v| {
+            let mut l = [0.0; 6];
+            l[i] = v;
+            l
+        })
+        .collect();
+    let displacement = f
+        .iter()
+        .map(|&v| {
+            let mut d = [0.0; 6];
+            d[i] = c * v * (1.0 + 0.3 * (v / peak).powi(2));
+            d
+        })
+        .collect();
+    TestData {
+        kind: TestKind::SingleDof {
+            axis,
+            direction: Direction::Positive,
+        },
+        flexion_deg: 30.0,
+        time_s: (0..201).map(|k| k as f64 * 0.05).collect(),
+        load,
+        displacement,
+        origin: "synthetic".into(),
+    }
+}
+
+fn dataset(side: Side, condition: &str, att: f64) -> Dataset {
+    Dataset {
+        subject: Subject {
+            pseudonym: NASTY.into(),
+            side: Some(side),
+            condition: condition.into(),
+        },
+        tests: vec![
+            lachman(att, 30.0),
+            single(Axis::AP, 0.05 * att / 6.0, 100.0),
+            single(Axis::IE, 4e-5, 5000.0),
+        ],
+        sources: vec![Source {
+            path: format!("/data/{}-{condition}.csv", side.name()),
+            sha256: format!("{:064x}", att as u64 * 7919),
+        }],
+    }
+}
+
+/// A compliance matrix (internal units) with couplings, SPD by construction:
+/// C = B Bᵀ + diag.
+fn compliance(scale: f64) -> [[f64; 6]; 6] {
+    let d = [0.08 * scale, 0.01, 0.03, 2e-5, 6e-5 * scale, 1e-5];
+    let mut c = [[0.0; 6]; 6];
+    let b = [0.1, -0.02, 0.05, 0.001, 0.002, -0.0005];
+    for i in 0..6 {
+        for j in 0..6 {
+            c[i][j] = 0.3 * b[i] * b[j] * (d[i] * d[j]).sqrt() / (b[i].abs() * b[j].abs()).sqrt();
+        }
+        c[i][i] += d[i];
+    }
+    c
+}
+
+fn matrix(flexion: f64, condition: &str, side: Side, scale: f64) -> MatrixRecord {
+    let c = compliance(scale);
+    let s = [Axis::AP.index(), Axis::AA.index(), Axis::IE.index()];
+    let mut identified = [[false; 6]; 6];
+    let mut se = [[None; 6]; 6];
+    for i in 0..6 {
+        for j in 0..6 {
+            identified[i][j] = s.contains(&i) || s.contains(&j);
+            if identified[i][j] {
+                se[i][j] = Some(0.05 * c[i][j].abs() + 1e-7);
+            }
+        }
+    }
+    MatrixRecord {
+        compliance: c,
+        stiffness: None,
+        units: Units::default(),
+        flexion_deg: flexion,
+        condition: condition.into(),
+        subject: Subject {
+            pseudonym: NASTY.into(),
+            side: Some(side),
+            condition: condition.into(),
+        },
+        method: "ch5-cholesky".into(),
+        identified_rank: 3,
+        identified_directions: vec![],
+        identified,
+        standard_error: se,
+        provenance: Provenance::new(
+            vec![Source {
+                path: "/data/session-1.lax".into(),
+                sha256: "ab".repeat(32),
+            }],
+            vec!["weights=noise".into(), "ell_mm=80".into()],
+        ),
+    }
+}
+
+fn report_data() -> ReportData {
+    let left = dataset(Side::Left, "intact", 6.0);
+    let right = dataset(Side::Right, "acl_deficient", 11.0);
+    let datasets = vec![left, right];
+    let matrices = vec![
+        (
+            Some(Source {
+                path: "/out/m30-intact.json".into(),
+                sha256: "cd".repeat(32),
+            }),
+            matrix(30.0, "intact", Side::Left, 1.0),
+        ),
+        (None, matrix(30.0, "acl_deficient", Side::Right, 1.8)),
+        (None, matrix(60.0, "intact", Side::Left, 0.8)),
+    ];
+    let mut d = report::from_inputs(&datasets, &matrices);
+    d.title = format!("Knee laxity report — {NASTY}");
+
+    // Clinical numbers from the synthetic curves (independent of the plot code path).
+    let att = |ds: &Dataset, f: f64| {
+        let t = &ds.tests[0];
+        let pts: Vec<(f64, f64)> = t
+            .load
+            .iter()
+            .zip(&t.displacement)
+            .map(|(l, x)| (l[0], x[0] - t.displacement[0][0]))
+            .collect();
+        first_crossing(&pts, f)
+    };
+    d.clinical.push(ClinicalNumbers {
+        flexion_deg: 30.0,
+        reference_label: "left knee, intact".into(),
+        other_label: "right knee, acl_deficient".into(),
+        levels: LACHMAN_FORCES_N
+            .iter()
+            .map(|&f| ClinicalLevel {
+                force_n: f,
+                att_reference_mm: att(&datasets[0], f),
+                att_other_mm: att(&datasets[1], f),
+            })
+            .collect(),
+        extra: vec![(
+            "internal rotation at 4 N·m".into(),
+            Some(12.0),
+            Some(17.5),
+            "deg".into(),
+        )],
+    });
+
+    // Cross-validation: predictions = measured + noise-like deterministic error.
+    for (k, (name, unit, amp)) in [("AP translation", "mm", 5.0), ("IE rotation", "deg", 15.0)]
+        .into_iter()
+        .enumerate()
+    {
+        let pts: Vec<(f64, f64)> = (0..400)
+            .map(|i| {
+                let m = amp * ((i as f64) * 0.037).sin();
+                (m, 0.93 * m + 0.1 * amp * ((i as f64) * 1.7).cos())
+            })
+            .collect();
+        d.cross_validation.push((
+            ScatterPlot {
+                id: format!("cv-{k}"),
+                title: format!("{name}, held-out tests"),
+                x_label: format!("measured {name} ({unit})"),
+                y_label: format!("predicted {name} ({unit})"),
+                points: pts,
+                nrmse_percent: Some(8.4 + k as f64),
+            },
+            "leave-5-out, subgroup 1 of 5".into(),
+        ));
+    }
+
+    // Bland–Altman of two methods.
+    let pts: Vec<(f64, f64)> = (0..60)
+        .map(|i| {
+            let m = 3.0 + 8.0 * (i as f64 / 59.0);
+            (m, 0.4 + 0.6 * ((i as f64) * 2.3).sin())
+        })
+        .collect();
+    d.bland_altman.push((
+        BlandAltmanPlot {
+            id: "ba-0".into(),
+            title: "ATT at 89 N: personalised vs measured".into(),
+            x_label: "mean of the two (mm)".into(),
+            y_label: "personalised − measured (mm)".into(),
+            points: pts,
+            bias: (0.41, "median".into()),
+            band: Some((0.1, 0.7, "40th–60th pct".into())),
+            limits: (-0.55, 0.98, "2.5/97.5th pct".into()),
+        },
+        "60 synthetic specimens".into(),
+    ));
+
+    // PAD springs.
+    let n = |v: [f64; 3]| {
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        [v[0] / l, v[1] / l, v[2] / l]
+    };
+    d.springs.push(SpringFigure {
+        id: "pad-0".into(),
+        title: "30° flexion, intact (left)".into(),
+        side: Some(Side::Left),
+        springs: vec![
+            SpringLine {
+                label: "R1".into(),
+                rotational: true,
+                direction: n([0.1, 0.98, 0.1]),
+                position_mm: [8.0, 0.0, -5.0],
+                pitch_mm_per_deg: Some(0.12),
+                compliance: 3.1,
+                compliance_unit: "deg/(N·m)".into(),
+            },
+            SpringLine {
+                label: "R2".into(),
+                rotational: true,
+                direction: n([0.95, -0.1, 0.2]),
+                position_mm: [0.0, -12.0, 4.0],
+                pitch_mm_per_deg: Some(-0.03),
+                compliance: 1.2,
+                compliance_unit: "deg/(N·m)".into(),
+            },
+            SpringLine {
+                label: "R3".into(),
+                rotational: true,
+                direction: n([-0.2, 0.1, 0.97]),
+                position_mm: [3.0, 10.0, 0.0],
+                pitch_mm_per_deg: Some(0.01),
+                compliance: 0.4,
+                compliance_unit: "deg/(N·m)".into(),
+            },
+            SpringLine {
+                label: "T1".into(),
+                rotational: false,
+                direction: n([0.97, 0.2, 0.1]),
+                position_mm: [0.0; 3],
+                pitch_mm_per_deg: None,
+                compliance: 0.09,
+                compliance_unit: "mm/N".into(),
+            },
+            SpringLine {
+                label: "T2".into(),
+                rotational: false,
+                direction: n([-0.1, 0.1, 0.99]),
+                position_mm: [0.0; 3],
+                pitch_mm_per_deg: None,
+                compliance: 0.04,
+                compliance_unit: "mm/N".into(),
+            },
+            SpringLine {
+                label: "T3".into(),
+                rotational: false,
+                direction: n([-0.2, 0.98, -0.1]),
+                position_mm: [0.0; 3],
+                pitch_mm_per_deg: None,
+                compliance: 0.01,
+                compliance_unit: "mm/N".into(),
+            },
+        ],
+    });
+    d
+}
+
+fn figure_ids(page: &Page) -> Vec<(String, String)> {
+    page.sections
+        .iter()
+        .flat_map(|s| &s.blocks)
+        .filter_map(|b| match b {
+            Block::Figure(f) => Some((f.id.clone(), f.kind.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+fn num(v: &serde_json::Value, k: &str) -> i64 {
+    v[k].as_i64().unwrap_or_else(|| panic!("no {k} in {v}"))
+}
+
+#[test]
+fn report_renders_every_figure_in_headless_chromium() {
+    let work = scratch("full");
+    let data = report_data();
+    let page = report::build_page(&data);
+    let expected = figure_ids(&page);
+    let path = report::write(&work, &data).unwrap();
+    let html = std::fs::read_to_string(&path).unwrap();
+
+    // Each kind of figure is there.
+    for kind in [
+        "curves",
+        "matrix",
+        "scatter",
+        "bland-altman",
+        "springs",
+        "bars",
+    ] {
+        assert!(expected.iter().any(|(_, k)| k == kind), "no {kind} figure");
+    }
+    // Both knees overlaid on the Lachman plot, 3 matrices.
+    assert!(expected.iter().filter(|(_, k)| k == "matrix").count() == 3);
+
+    // Every SVG is well-formed XML with the SVG namespace, one per figure.
+    let all = svgs(&html);
+    assert_eq!(all.len(), expected.len());
+    for s in &all {
+        let doc = roxmltree::Document::parse(s).unwrap_or_else(|e| {
+            panic!(
+                "SVG is not well-formed XML: {e}\n{}",
+                &s[..s.len().min(300)]
+            )
+        });
+        assert_eq!(doc.root_element().tag_name().name(), "svg");
+        assert_eq!(
+            doc.root_element().tag_name().namespace(),
+            Some("http://www.w3.org/2000/svg")
+        );
+    }
+    // The nasty pseudonym arrived escaped, never raw.
+    assert!(!html.contains(NASTY));
+    assert!(html.contains("S&lt;01&gt; &amp; &quot;K&quot; &#39;x&#39;"));
+    // Nothing refers outside the page.
+    assert_eq!(
+        html.matches("://").count(),
+        html.matches("xmlns=\"http://www.w3.org/2000/svg\"").count(),
+        "a URL other than the SVG namespace"
+    );
+
+    // Every character of the visible text has a glyph in the embedded font.
+    let mut text = String::new();
+    let mut rest = html.as_str();
+    while let Some(a) = rest.find('<') {
+        text.push_str(&rest[..a]);
+        let tag_end = rest[a..].find('>').unwrap() + a;
+        let tag = &rest[a..=tag_end];
+        let skip_to = if tag.starts_with("<style") {
+            rest.find("</style>").unwrap()
+        } else if tag.starts_with("<script") {
+            rest[a..].find("</script>").unwrap() + a
+        } else {
+            tag_end
+        };
+        rest = &rest[skip_to.max(tag_end)..];
+        rest = &rest[rest.find('>').unwrap() + 1..];
+    }
+    let text = unescape_attr(&text);
+    let missing: Vec<char> = text
+        .chars()
+        .filter(|c| !report::font::covered(*c))
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "glyphs missing from the embedded font: {missing:?}"
+    );
+    assert!(text.contains("Compliance matrices") && text.contains("N·m"));
+
+    // The browser: DOM after scripts, console messages.
+    let run = chromium_run(&path, &work, &["--dump-dom".into()]);
+    let console = console_lines(&run.stderr);
+    assert!(console.is_empty(), "console messages: {console:#?}");
+    let r = self_check(&run.stdout);
+    assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
+    assert_eq!(num(&r, "expected"), expected.len() as i64);
+    assert_eq!(num(&r, "fontFaces"), 2, "embedded font faces not loaded");
+    let figs = r["figures"].as_array().unwrap();
+    let got: Vec<(String, String)> = figs
+        .iter()
+        .map(|f| {
+            (
+                f["id"].as_str().unwrap().to_string(),
+                f["kind"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    assert_eq!(got, expected, "figures in the rendered DOM");
+    for f in figs {
+        let tags = &f["tags"];
+        let t = |k: &str| tags[k].as_i64().unwrap_or(0);
+        assert!(num(f, "w") > 100 && num(f, "h") > 100, "figure box {f}");
+        assert!(num(f, "bw") > 100 && num(f, "bh") > 100, "drawn extent {f}");
+        assert!(t("text") >= 5, "few labels: {f}");
+        // What "non-empty" means for each kind: the data marks are there.
+        match f["kind"].as_str().unwrap() {
+            "curves" => assert!(t("polyline") >= 2, "both knees' curves: {f}"),
+            "matrix" => assert!(t("rect") >= 36 + 40, "36 cells + colour bar: {f}"),
+            "scatter" => assert!(t("circle") >= 400, "every point: {f}"),
+            "bland-altman" => assert!(t("circle") >= 60 && t("line") >= 3, "{f}"),
+            "springs" => assert!(t("line") >= 6, "spring lines: {f}"),
+            "bars" => assert!(t("rect") >= 3 + 2, "bars: {f}"),
+            k => panic!("unexpected kind {k}"),
+        }
+    }
+    // Lachman plot: 3 force cues × 2 knees marked.
+    let lach = figs
+        .iter()
+        .find(|f| f["id"].as_str().unwrap().starts_with("curve-lachman"))
+        .expect("Lachman plot");
+    assert!(lach["tags"]["circle"].as_i64().unwrap() >= 6, "{lach}");
+    assert_eq!(r["ok"], serde_json::Value::Bool(true));
+    assert!(run.stdout.contains("figures drawn"));
+
+    // Screenshot: a PNG of the window size with real content.
+    let shot = work.join("report.png");
+    chromium_run(
+        &path,
+        &work,
+        &[
+            format!("--screenshot={}", shot.display()),
+            "--window-size=1400,2400".into(),
+        ],
+    );
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&shot).unwrap()));
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!((info.width, info.height), (1400, 2400));
+    let px = info.line_size / info.width as usize;
+    let mut colours = std::collections::HashSet::new();
+    let mut non_bg = 0usize;
+    for p in buf[..info.buffer_size()].chunks(px) {
+        colours.insert(p[..3].to_vec());
+        if p[0] < 200 || p[1] < 200 || p[2] < 200 {
+            non_bg += 1;
+        }
+    }
+    assert!(colours.len() > 200, "only {} colours", colours.len());
+    let frac = non_bg as f64 / (info.width * info.height) as f64;
+    assert!(frac > 0.02, "almost blank screenshot: {frac}");
+    // Keep a copy where people look for it.
+    let _ = std::fs::copy(
+        &shot,
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join("report_browser.png"),
+    );
+
+    // Printing works and yields a PDF of more than one page.
+    let pdf = work.join("report.pdf");
+    chromium_run(
+        &path,
+        &work,
+        &[
+            format!("--print-to-pdf={}", pdf.display()),
+            "--no-pdf-header-footer".into(),
+        ],
+    );
+    let bytes = std::fs::read(&pdf).unwrap();
+    assert!(bytes.starts_with(b"%PDF-"));
+    let text = String::from_utf8_lossy(&bytes);
+    let pages = text.matches("/Type /Page").count() - text.matches("/Type /Pages").count();
+    assert!(pages >= 2, "{pages} PDF pages");
+}
+
+/// Negative control: a console error, a script error and a blocked fetch are all seen.
+#[test]
+fn browser_checks_catch_console_errors_and_blocked_fetches() {
+    let work = scratch("bad");
+    let page = Page {
+        title: "bad".into(),
+        summary: vec![],
+        notice: String::new(),
+        sections: vec![Section {
+            id: "s".into(),
+            title: "s".into(),
+            intro: vec![],
+            blocks: vec![
+                Block::Figure(Figure {
+                    id: "external".into(),
+                    kind: "curves".into(),
+                    title: "t".into(),
+                    caption: String::new(),
+                    // An external image: the page's policy must block it.
+                    svg: r#"<svg xmlns="http://www.w3.org/2000/svg" width="200" height="200"><image href="http://127.0.0.1:9/x.png" width="100" height="100"/></svg>"#.into(),
+                }),
+                Block::Figure(Figure {
+                    id: "empty".into(),
+                    kind: "curves".into(),
+                    title: "t".into(),
+                    caption: String::new(),
+                    svg: r#"<svg xmlns="http://www.w3.org/2000/svg" width="200" height="200"></svg>"#.into(),
+                }),
+            ],
+            missing: None,
+        }],
+    };
+    let path = work.join("bad.html");
+    std::fs::write(&path, html::render(&page)).unwrap();
+    let run = chromium_run(&path, &work, &["--dump-dom".into()]);
+    let console = console_lines(&run.stderr);
+    assert!(
+        console
+            .iter()
+            .any(|l| l.contains("Content Security Policy")),
+        "the blocked fetch did not show on the console: {console:#?}"
+    );
+    let r = self_check(&run.stdout);
+    assert_eq!(r["ok"], serde_json::Value::Bool(false));
+    let empty = r["figures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["id"] == "empty")
+        .unwrap();
+    assert_eq!(empty["shapes"].as_i64(), Some(0));
+
+    // A page that logs an error by itself (no policy): the console check sees it.
+    let p2 = work.join("log.html");
+    std::fs::write(
+        &p2,
+        "<!DOCTYPE html><html><body><script>console.error('boom-marker')</script></body></html>",
+    )
+    .unwrap();
+    let run = chromium_run(&p2, &work, &["--dump-dom".into()]);
+    assert!(console_lines(&run.stderr)
+        .iter()
+        .any(|l| l.contains("boom-marker")));
+
+    // And a broken SVG is rejected by the XML check.
+    assert!(roxmltree::Document::parse("<svg><g></svg>").is_err());
+}
+
+/// The report command end to end through the binary: matrix files in, page out.
+#[test]
+fn report_command_writes_the_page_and_prints_its_path() {
+    let work = scratch("cli");
+    let m = matrix(30.0, "intact", Side::Left, 1.0);
+    let mpath = work.join("m.json");
+    std::fs::write(&mpath, serde_json::to_vec_pretty(&m).unwrap()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_laxity"))
+        .args(["report"])
+        .arg(&mpath)
+        .arg("--out")
+        .arg(work.join("out"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let printed = String::from_utf8(out.stdout).unwrap();
+    let p = PathBuf::from(printed.trim());
+    assert_eq!(p, work.join("out").join("report.html"));
+    let html = std::fs::read_to_string(&p).unwrap();
+    assert!(html.contains("data-fig=\"matrix\""));
+    // Provenance names the matrix file and its SHA-256.
+    let sha = laxity_host::dataset::sha256_hex(&std::fs::read(&mpath).unwrap());
+    assert!(html.contains(&sha));
+
+    // Bad input: one line naming the file, non-zero exit.
+    let bad = work.join("bad.json");
+    std::fs::write(&bad, "{\n\"compliance\": 3\n}").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_laxity"))
+        .args(["report"])
+        .arg(&bad)
+        .arg("--out")
+        .arg(work.join("out2"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("bad.json:"), "{err}");
+}
