@@ -259,7 +259,7 @@ pub fn build_page(d: &ReportData) -> Page {
                 .collect(),
             reference: Some(RefLine {
                 value: SSD_REFERENCE_MM,
-                label: "3 mm (KT-1000 reference)".into(),
+                label: "3 mm\nKT-1000 reference".into(),
             }),
         };
         s.blocks.push(figure(
@@ -295,7 +295,11 @@ pub fn build_page(d: &ReportData) -> Page {
             &p.id,
             "curves",
             &p.title,
-            &format!("{} curve(s)", p.series.len()),
+            &if p.x_marks.is_empty() {
+                String::new()
+            } else {
+                "Rings: ATT where each curve first reaches the force cue".to_string()
+            },
             plots::curves(p),
         ));
     }
@@ -493,6 +497,15 @@ pub fn curve_axis(kind: TestKind) -> Axis {
     }
 }
 
+/// Name of a test kind in prose (`"Lachman"`, `"pivot shift"`, `"AP+"`).
+pub fn kind_name(kind: TestKind) -> String {
+    match kind {
+        TestKind::Lachman => "Lachman".into(),
+        TestKind::PivotShift => "Pivot shift".into(),
+        k => k.to_string(),
+    }
+}
+
 /// `"left knee, intact"` (with the pseudonym when `with_subject`).
 pub fn knee_label(d: &Dataset, with_subject: bool) -> String {
     let side = d
@@ -598,7 +611,7 @@ pub fn load_curves(datasets: &[Dataset]) -> Vec<CurvePlot> {
             };
             CurvePlot {
                 id: format!("curve-{}-{}", slug(kind.label().as_str()), f10),
-                title: format!("{} at {}° flexion", kind, fmt_short(flex)),
+                title: format!("{} at {}° flexion", kind_name(kind), fmt_short(flex)),
                 x_label: format!("{} {load_name} ({})", axis, axis.display_load_unit()),
                 y_label: format!(
                     "{} {} ({})",

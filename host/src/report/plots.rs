@@ -238,11 +238,12 @@ fn padded(ext: Option<(f64, f64)>, include_zero: bool) -> (f64, f64) {
         a = a.min(0.0);
         b = b.max(0.0);
     }
-    // Pad by 4 %, except at an end that sits on zero (curves start at the origin).
-    let pad = (b - a).abs() * 0.04;
+    // Pad by 3 %, except at an end that sits on zero (curves start at the origin);
+    // round the ends to a finer step than the labelled ticks so the data fill the frame.
+    let pad = (b - a).abs() * 0.03;
     let lo = if a == 0.0 { 0.0 } else { a - pad };
     let hi = if b == 0.0 { 0.0 } else { b + pad };
-    nice_domain(lo, hi, 6)
+    nice_domain(lo, hi, 12)
 }
 
 fn no_data(svg: &mut Svg, f: &Frame) {
@@ -758,7 +759,7 @@ pub fn bland_altman(p: &BlandAltmanPlot) -> String {
 
 /// The SSD bars with their reference line.
 pub fn bars(p: &BarPlot) -> String {
-    let (w, h) = (420.0, 300.0);
+    let (w, h) = (460.0, 300.0);
     let mut svg = Svg::new(w, h, &p.title);
     let vals = p
         .bars
@@ -767,7 +768,7 @@ pub fn bars(p: &BarPlot) -> String {
         .chain(p.reference.iter().map(|r| r.value));
     let yd = padded(extent(vals), true);
     let n = p.bars.len().max(1) as f64;
-    let f = Frame::new(ML, MT, w - ML - MR, h - MT - MB, (0.0, n), yd);
+    let f = Frame::new(ML, MT, w - ML - 130.0, h - MT - MB, (0.0, n), yd);
     // Draw the frame without numeric x ticks: categories are labelled below.
     let mut fy = f;
     fy.x = super::svg::Scale::new((0.0, n), (f.left, f.left + f.w));
@@ -820,15 +821,21 @@ pub fn bars(p: &BarPlot) -> String {
             y,
             Style::stroke(PALETTE[1], 1.6).dashed("6 4"),
         );
-        svg.text_halo(
-            f.left + 6.0,
-            y - 5.0,
-            &r.label,
-            Anchor::Start,
-            10.5,
-            PALETTE[1],
-            true,
-        );
+        let mut words = r.label.splitn(2, '\n');
+        let first = words.next().unwrap_or("");
+        let second = words.next().unwrap_or("");
+        for (k, part) in [first, second].iter().enumerate() {
+            svg.text(
+                f.left + f.w + 6.0,
+                y + 4.0 + 13.0 * k as f64,
+                part,
+                Anchor::Start,
+                10.5,
+                PALETTE[1],
+                k == 0,
+                0.0,
+            );
+        }
     }
     svg.finish()
 }
