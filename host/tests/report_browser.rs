@@ -283,6 +283,7 @@ fn matrix(flexion: f64, condition: &str, side: Side, scale: f64) -> MatrixRecord
             }],
             vec!["weights=noise".into(), "ell_mm=80".into()],
         ),
+        notes: vec!["FE column not excited: prior-filled".into()],
     }
 }
 
