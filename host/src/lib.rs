@@ -8,10 +8,12 @@
 pub mod acquire;
 pub mod csv;
 pub mod dataset;
+pub mod decompose;
 pub mod error;
 pub mod export;
 pub mod fit;
 pub mod inspect;
+pub mod population;
 pub mod ports;
 pub mod preprocess;
 pub mod pseudonym;
@@ -19,3 +21,4 @@ pub mod record;
 pub mod report;
 pub mod session;
 pub mod spd;
+pub mod stats;

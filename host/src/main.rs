@@ -38,6 +38,16 @@ const COMMANDS: &[Entry] = &[
         laxity_host::export::cmd_import,
     ),
     (
+        "decompose",
+        "principal axes decomposition of a matrix file",
+        laxity_host::decompose::cmd,
+    ),
+    (
+        "population",
+        "build or show a population model (Karcher mean per flexion)",
+        laxity_host::population::cmd,
+    ),
+    (
         "report",
         "write a self-contained HTML report with plots",
         laxity_host::report::cmd_report,

@@ -37,7 +37,10 @@ fn nominal_95_percent_intervals_cover_the_truth() {
         for j in i..5 {
             let cov = hits[i][j] as f64 / runs as f64;
             eprintln!("coverage C[{i},{j}] = {cov:.3}");
-            assert!((0.88..=0.99).contains(&cov), "term ({i},{j}) coverage {cov}");
+            assert!(
+                (0.88..=0.99).contains(&cov),
+                "term ({i},{j}) coverage {cov}"
+            );
             total += hits[i][j];
         }
     }
