@@ -9,10 +9,8 @@
 
 use laxity_host::dataset::{Dataset, MatrixRecord, Provenance, Source, Subject, TestData, Units};
 use laxity_host::report::html::{self, Block, Figure, Page, Section};
-use laxity_host::report::plots::{
-    first_crossing, BlandAltmanPlot, ScatterPlot, SpringFigure, SpringLine,
-};
-use laxity_host::report::{self, ClinicalLevel, ClinicalNumbers, ReportData, LACHMAN_FORCES_N};
+use laxity_host::report::plots::{BlandAltmanPlot, ScatterPlot, SpringFigure, SpringLine};
+use laxity_host::report::{self, ReportData, LACHMAN_FORCES_N};
 use laxity_shared::units::{Axis, Direction, Side, TestKind};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -305,36 +303,32 @@ fn report_data() -> ReportData {
     let mut d = report::from_inputs(&datasets, &matrices);
     d.title = format!("Knee laxity report — {NASTY}");
 
-    // Clinical numbers from the synthetic curves (independent of the plot code path).
-    let att = |ds: &Dataset, f: f64| {
-        let t = &ds.tests[0];
-        let pts: Vec<(f64, f64)> = t
-            .load
-            .iter()
-            .zip(&t.displacement)
-            .map(|(l, x)| (l[0], x[0] - t.displacement[0][0]))
-            .collect();
-        first_crossing(&pts, f)
-    };
-    d.clinical.push(ClinicalNumbers {
-        flexion_deg: 30.0,
-        reference_label: "left knee, intact".into(),
-        other_label: "right knee, acl_deficient".into(),
-        levels: LACHMAN_FORCES_N
-            .iter()
-            .map(|&f| ClinicalLevel {
-                force_n: f,
-                att_reference_mm: att(&datasets[0], f),
-                att_other_mm: att(&datasets[1], f),
-            })
-            .collect(),
-        extra: vec![(
-            "internal rotation at 4 N·m".into(),
-            Some(12.0),
-            Some(17.5),
-            "deg".into(),
-        )],
-    });
+    // Clinical numbers: ATT at each cue from the closed form of the synthetic
+    // loading branch, a (1 − exp(−F/60)) + 0.01 F, against what the report derived.
+    assert_eq!(d.clinical.len(), 1);
+    let c = &d.clinical[0];
+    assert_eq!(c.reference_label, "left knee, intact");
+    assert_eq!(c.other_label, "right knee, acl_deficient");
+    for (l, &f) in c.levels.iter().zip(&LACHMAN_FORCES_N) {
+        let exact = |a: f64| a * (1.0 - (-f / 60.0f64).exp()) + 0.01 * f;
+        assert!(
+            (l.att_reference_mm.unwrap() - exact(6.0)).abs() < 1e-3,
+            "{l:?}"
+        );
+        assert!(
+            (l.att_other_mm.unwrap() - exact(11.0)).abs() < 1e-3,
+            "{l:?}"
+        );
+    }
+    d.clinical[0].extra.push((
+        "internal rotation at 4 N·m".into(),
+        Some(12.0),
+        Some(17.5),
+        "deg".into(),
+    ));
+    // The matrices of the same knees predicted their Lachman tests.
+    assert_eq!(d.bland_altman.len(), 2);
+    assert_eq!(d.cross_validation.len(), 2);
 
     // Cross-validation: predictions = measured + noise-like deterministic error.
     for (k, (name, unit, amp)) in [("AP translation", "mm", 5.0), ("IE rotation", "deg", 15.0)]
@@ -561,6 +555,25 @@ fn report_renders_every_figure_in_headless_chromium() {
         })
         .collect();
     assert_eq!(got, expected, "figures in the rendered DOM");
+    // Data points per scatter/Bland–Altman figure (drawing thins above 2500).
+    let points_of = |f: &serde_json::Value| -> i64 {
+        let id = f["id"].as_str().unwrap();
+        let n = data
+            .cross_validation
+            .iter()
+            .map(|(p, _)| (&p.id, p.points.len()))
+            .chain(
+                data.bland_altman
+                    .iter()
+                    .map(|(p, _)| (&p.id, p.points.len())),
+            )
+            .find(|(i, _)| *i == id)
+            .map(|(_, n)| n)
+            .unwrap_or_else(|| panic!("no data for {id}"));
+        assert!(n > 0, "{id} has no points");
+        // thin(): every ceil(n/2500)-th point.
+        n.div_ceil(n.div_ceil(2500)) as i64
+    };
     for f in figs {
         let tags = &f["tags"];
         let t = |k: &str| tags[k].as_i64().unwrap_or(0);
@@ -571,8 +584,10 @@ fn report_renders_every_figure_in_headless_chromium() {
         match f["kind"].as_str().unwrap() {
             "curves" => assert!(t("polyline") >= 2, "both knees' curves: {f}"),
             "matrix" => assert!(t("rect") >= 36 + 40, "36 cells + colour bar: {f}"),
-            "scatter" => assert!(t("circle") >= 400, "every point: {f}"),
-            "bland-altman" => assert!(t("circle") >= 60 && t("line") >= 3, "{f}"),
+            "scatter" => assert!(t("circle") >= points_of(f), "every point: {f}"),
+            "bland-altman" => {
+                assert!(t("circle") >= points_of(f) && t("line") >= 3, "{f}")
+            }
             "springs" => assert!(t("line") >= 6, "spring lines: {f}"),
             "bars" => assert!(t("rect") >= 3 + 2, "bars: {f}"),
             k => panic!("unexpected kind {k}"),

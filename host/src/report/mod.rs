@@ -12,6 +12,7 @@
 
 pub mod font;
 pub mod html;
+pub mod inputs;
 pub mod plots;
 pub mod svg;
 
@@ -334,8 +335,8 @@ pub fn build_page(d: &ReportData) -> Page {
     // Cross-validation.
     let mut s = Section {
         id: "validation".into(),
-        title: "Cross-validation".into(),
-        intro: vec!["Displacements predicted by matrices fitted without the held-out tests against the measured ones. Dashed: identity; orange: least-squares regression line (slope, intercept and Pearson r computed over all samples). NRMSE = RMSE / range of the measured series.".into()],
+        title: "Validation".into(),
+        intro: vec!["Displacements predicted by a matrix against the measured ones: cross-validation (matrices fitted without the held-out tests) and the matrices' prediction of the clinical tests, as each caption says. Dashed: identity; orange: least-squares regression line (slope, intercept and Pearson r over all samples). NRMSE = RMSE / range of the measured series.".into()],
         ..Default::default()
     };
     for (p, cap) in &d.cross_validation {
@@ -346,7 +347,10 @@ pub fn build_page(d: &ReportData) -> Page {
         s.blocks.push(Block::Table(t.clone()));
     }
     if d.cross_validation.is_empty() {
-        s.missing = Some(d.reason("validation", "no cross-validation result among the inputs"));
+        s.missing = Some(d.reason(
+            "validation",
+            "no cross-validation result among the inputs, and no Lachman test with a matrix of the same knee, condition and flexion",
+        ));
     }
     sections.push(s);
 
@@ -388,6 +392,12 @@ pub fn build_page(d: &ReportData) -> Page {
     }
     if d.springs.is_empty() {
         s.missing = Some(d.reason("springs", "no decomposition among the inputs"));
+    } else if d
+        .matrices
+        .iter()
+        .any(|(m, _)| m.identified.iter().flatten().any(|x| !x))
+    {
+        s.intro.push("The decomposition uses every term of the matrix, including those the data did not identify: where a matrix has hatched terms, its springs depend on prior-filled values.".into());
     }
     sections.push(s);
 
@@ -775,10 +785,15 @@ pub fn matrix_note(rec: &MatrixRecord) -> String {
         .flat_map(|i| (i..6).map(move |j| (i, j)))
         .filter(|&(i, j)| rec.identified[i][j])
         .count();
-    format!(
+    let mut s = format!(
         "method {}; identified load subspace of rank {}; {} of 21 free terms identified",
         rec.method, rec.identified_rank, n
-    )
+    );
+    for note in &rec.notes {
+        s.push_str("; ");
+        s.push_str(note.trim_end_matches('.'));
+    }
+    s
 }
 
 /// Provenance entries of datasets.
@@ -869,69 +884,191 @@ pub fn from_inputs(
     for (src, rec) in matrices {
         provenance.extend(matrix_provenance(src.as_ref(), rec));
     }
-    ReportData {
+    let several = {
+        let mut p: Vec<&str> = datasets
+            .iter()
+            .map(|d| d.subject.pseudonym.as_str())
+            .collect();
+        p.sort();
+        p.dedup();
+        p.len() > 1
+    };
+    // QC of the pre-processing stage, per dataset.
+    let qc_rows: Vec<(String, crate::preprocess::QcTable)> = datasets
+        .iter()
+        .map(|d| {
+            let (_, qc) = crate::preprocess::preprocess_group(
+                &d.tests,
+                &crate::preprocess::PreprocessOptions::default(),
+            );
+            (knee_label(d, several), qc)
+        })
+        .collect();
+    let mut d = ReportData {
         title: "Knee laxity report".into(),
         summary: subjects_summary(datasets, &recs),
         load_curves: load_curves(datasets),
         qc: if datasets.is_empty() {
             None
         } else {
-            Some(test_inventory(datasets))
+            Some(inputs::qc_table(&qc_rows))
         },
         matrices: sorted
             .iter()
             .enumerate()
             .map(|(i, (_, r))| (matrix_figure(r, &format!("matrix-{i}")), matrix_note(r)))
             .collect(),
+        clinical: inputs::clinical_from_datasets(datasets),
         provenance,
         ..Default::default()
+    };
+    // PAD of every matrix.
+    for (i, (_, r)) in sorted.iter().enumerate() {
+        let c = crate::spd::from_array(&r.compliance);
+        match crate::decompose::decompose_compliance(&c, crate::decompose::DEFAULT_GAP_THRESHOLD) {
+            Ok(pad) => {
+                if let Some(f) = inputs::spring_figure(
+                    &pad,
+                    &format!("pad-{i}"),
+                    &matrix_title(r),
+                    r.subject.side,
+                ) {
+                    d.springs.push(f);
+                }
+            }
+            Err(e) => d
+                .missing_reasons
+                .push(("springs".into(), format!("{}: {e}", matrix_title(r)))),
+        }
     }
+    // The matrices' prediction of the Lachman tests they describe.
+    let mut k = 0;
+    for ds in datasets {
+        for t in ds.tests.iter().filter(|t| t.kind == TestKind::Lachman) {
+            let Some((_, rec)) = sorted.iter().find(|(_, r)| {
+                (r.flexion_deg - t.flexion_deg).abs() < 0.5
+                    && r.condition == ds.subject.condition
+                    && r.subject.side == ds.subject.side
+                    && r.subject.pseudonym == ds.subject.pseudonym
+            }) else {
+                continue;
+            };
+            let pairs = inputs::lachman_prediction(t, rec);
+            let title = format!(
+                "Lachman ATT at {}°, {}",
+                fmt_short(t.flexion_deg),
+                knee_label(ds, several)
+            );
+            let cap = format!(
+                "predicted by the {} matrix ({}) from the measured loads, per sample; in-sample if the matrix was fitted with this test",
+                rec.method,
+                matrix_title(rec)
+            );
+            let (meas, pred): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+            if let Ok(ba) = crate::stats::bland_altman(&pred, &meas) {
+                d.bland_altman.push((
+                    inputs::bland_altman_plot(
+                        &ba,
+                        &format!("ba-lachman-{k}"),
+                        &title,
+                        "measured ATT (mm)",
+                        "predicted − measured ATT (mm)",
+                    ),
+                    cap.clone(),
+                ));
+            }
+            d.cross_validation.push((
+                inputs::prediction_scatter(
+                    pairs,
+                    &format!("pred-lachman-{k}"),
+                    &title,
+                    "ATT",
+                    "mm",
+                ),
+                cap,
+            ));
+            k += 1;
+        }
+    }
+    d
 }
+
+const REPORT_USAGE: &str =
+    "usage: laxity report INPUT... --out DIR [--subject NAME] [--side left|right] [--condition C]
+
+INPUT: session files (*.lxs), plain CSV files (*.csv) and matrix files (*.json, from `laxity fit`).
+A plain CSV carries no subject: --subject, --side and --condition apply to the CSV files after them.
+Writes DIR/report.html (one self-contained page) and prints its path.";
 
 /// `laxity report INPUT... --out DIR`.
 pub fn cmd_report(mut p: lexopt::Parser) -> Result<()> {
     use lexopt::prelude::*;
-    let mut inputs: Vec<PathBuf> = Vec::new();
     let mut out: Option<PathBuf> = None;
+    let mut subject = crate::dataset::Subject::default();
+    let mut datasets = Vec::new();
+    let mut matrices = Vec::new();
+    let mut details: Vec<(String, String)> = Vec::new();
+    let mut any = false;
     while let Some(arg) = p.next()? {
         match arg {
             Long("out") | Short('o') => out = Some(p.value()?.into()),
+            Long("subject") => subject.pseudonym = p.value()?.string()?,
+            Long("condition") => subject.condition = p.value()?.string()?,
+            Long("side") => {
+                let v = p.value()?.string()?;
+                subject.side =
+                    Some(laxity_shared::units::Side::parse(&v).ok_or_else(|| {
+                        Error::new(format!("--side: `{v}` is not left or right"))
+                    })?);
+            }
             Long("help") | Short('h') => {
-                println!("usage: laxity report INPUT... --out DIR\n\nINPUT: matrix JSON files written by `laxity fit`.\nWrites DIR/report.html (self-contained) and prints its path.");
+                println!("{REPORT_USAGE}");
                 return Ok(());
             }
-            Value(v) => inputs.push(v.into()),
+            Value(v) => {
+                any = true;
+                let path = PathBuf::from(v);
+                let ext = path
+                    .extension()
+                    .and_then(|e| e.to_str())
+                    .unwrap_or("")
+                    .to_ascii_lowercase();
+                match ext.as_str() {
+                    "json" => {
+                        let bytes = std::fs::read(&path)
+                            .map_err(|e| Error::file(&path, format!("cannot read: {e}")))?;
+                        let rec: MatrixRecord = serde_json::from_slice(&bytes).map_err(|e| {
+                            Error::line(&path, e.line(), format!("not a matrix file: {e}"))
+                        })?;
+                        matrices.push((Some(Source::of_file(&path, &bytes)), rec));
+                    }
+                    "csv" => datasets.push(inputs::load_csv(&path, subject.clone())?),
+                    "lxs" => {
+                        let (d, detail) = inputs::load_session(&path)?;
+                        details.push((path.display().to_string(), detail));
+                        datasets.push(d);
+                    }
+                    _ => {
+                        return Err(Error::file(
+                            &path,
+                            "unsupported input (expected .lxs session, .csv or matrix .json)",
+                        ))
+                    }
+                }
+            }
             _ => return Err(arg.unexpected().into()),
         }
     }
     let out = out.ok_or_else(|| Error::new("report: --out DIR is required"))?;
-    if inputs.is_empty() {
+    if !any {
         return Err(Error::new("report: give at least one INPUT file"));
     }
-    let mut matrices = Vec::new();
-    for path in &inputs {
-        let bytes =
-            std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .unwrap_or("")
-            .to_ascii_lowercase();
-        match ext.as_str() {
-            "json" => {
-                let rec: MatrixRecord = serde_json::from_slice(&bytes)
-                    .map_err(|e| Error::line(path, e.line(), format!("not a matrix file: {e}")))?;
-                matrices.push((Some(Source::of_file(path, &bytes)), rec));
-            }
-            _ => {
-                return Err(Error::file(
-                    path,
-                    "unsupported input (expected a matrix .json file)",
-                ))
-            }
+    let mut data = from_inputs(&datasets, &matrices);
+    for e in &mut data.provenance {
+        if let Some((_, d)) = details.iter().find(|(p, _)| *p == e.path) {
+            e.detail = format!("{}; {d}", e.detail);
         }
     }
-    let data = from_inputs(&[], &matrices);
     let path = write(&out, &data)?;
     println!("{}", path.display());
     Ok(())
