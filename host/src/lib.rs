@@ -20,5 +20,8 @@ pub mod pseudonym;
 pub mod record;
 pub mod report;
 pub mod session;
+pub mod simulate;
 pub mod spd;
+pub mod specimen;
 pub mod stats;
+pub mod validate;

@@ -1,4 +1,5 @@
 //! Monte Carlo coverage of the nominal 95% intervals of the `best` fit (seeded).
+#![allow(clippy::needless_range_loop)]
 //!
 //! 200 synthetic repetitions of the ten position-control tests of one knee (load noise 3 N and
 //! 0.2 N·m standard deviation, as the thesis rig's resolution), through pre-processing and the
