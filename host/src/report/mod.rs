@@ -346,7 +346,13 @@ pub fn build_page(d: &ReportData) -> Page {
     if let Some(t) = &d.cv_table {
         s.blocks.push(Block::Table(t.clone()));
     }
-    if d.cross_validation.is_empty() {
+    if let (Some((_, why)), false) = (
+        d.missing_reasons.iter().find(|(k, _)| k == "validation"),
+        d.cross_validation.is_empty() && d.cv_table.is_none(),
+    ) {
+        s.blocks.push(Block::Note(format!("Not validated: {why}")));
+    }
+    if d.cross_validation.is_empty() && d.cv_table.is_none() {
         s.missing = Some(d.reason(
             "validation",
             "no cross-validation result among the inputs, and no Lachman test with a matrix of the same knee, condition and flexion",
@@ -796,6 +802,46 @@ pub fn matrix_note(rec: &MatrixRecord) -> String {
     s
 }
 
+/// The cross-validation summary of `validate`: NRMSE per DoF and the pooled regressions.
+pub fn cv_table(v: &[(String, crate::validate::GroupValidation)]) -> Table {
+    let pct = |x: Option<f64>| match x {
+        Some(x) => Cell::num(format!("{x:.1}")),
+        None => Cell::muted("no range"),
+    };
+    let reg = |a: Option<crate::validate::Agreement>| match a {
+        Some(a) => Cell::num(svg::minus(format!(
+            "{:.3} / {:.2} / {:.3}",
+            a.r, a.slope, a.intercept
+        ))),
+        None => Cell::muted("–"),
+    };
+    let mut header = vec!["knee".to_string(), "flexion (deg)".into(), "folds".into()];
+    header.extend(Axis::ALL.map(|a| format!("NRMSE {a} (%)")));
+    header.push("r / slope / intercept, translations".into());
+    header.push("r / slope / intercept, rotations".into());
+    Table {
+        caption: "Leave-k-out cross-validation (position-control tests)".into(),
+        header,
+        rows: v
+            .iter()
+            .map(|(knee, g)| {
+                let mut row = vec![
+                    Cell::text(knee),
+                    Cell::num(fmt_short(g.flexion_deg)),
+                    Cell::num(g.cv.k.to_string()),
+                ];
+                row.extend(g.cv.nrmse_pct.iter().map(|x| pct(*x)));
+                row.push(reg(g.cv.translations));
+                row.push(reg(g.cv.rotations));
+                row
+            })
+            .collect(),
+        notes: vec![
+            "NRMSE = RMSE / range of the measured series of each DoF (validate: the held-out predictions against the measured displacements). Intercepts in mm (translations) and rad (rotations).".into(),
+        ],
+    }
+}
+
 /// Provenance entries of datasets.
 pub fn dataset_provenance(datasets: &[Dataset]) -> Vec<ProvenanceEntry> {
     let mut out: Vec<ProvenanceEntry> = Vec::new();
@@ -866,6 +912,54 @@ pub fn from_inputs(
     datasets: &[Dataset],
     matrices: &[(Option<Source>, MatrixRecord)],
 ) -> ReportData {
+    // Validate (and, where no matrix file was given, fit) every group of
+    // position-control tests: one knee, one condition, one flexion angle.
+    let opts = crate::fit::FitOptions::default();
+    let mut matrices: Vec<(Option<Source>, MatrixRecord)> = matrices.to_vec();
+    let mut validations = Vec::new();
+    let mut notes = Vec::new();
+    for ds in datasets {
+        let mut flex: Vec<i64> = ds
+            .tests
+            .iter()
+            .filter(|t| !t.kind.is_clinical())
+            .map(|t| t.flexion_deg.round() as i64)
+            .collect();
+        flex.sort();
+        flex.dedup();
+        for f in flex {
+            let tests: Vec<TestData> = ds
+                .tests
+                .iter()
+                .filter(|t| (t.flexion_deg - f as f64).abs() <= 0.5)
+                .cloned()
+                .collect();
+            match crate::validate::validate_group(&tests, &opts, 5) {
+                Ok(v) => {
+                    let have = matrices.iter().any(|(_, r)| {
+                        (r.flexion_deg - v.flexion_deg).abs() < 0.5
+                            && r.condition == ds.subject.condition
+                            && r.subject.side == ds.subject.side
+                            && r.subject.pseudonym == ds.subject.pseudonym
+                    });
+                    if !have {
+                        let mut params = crate::fit::cli::parameters(&opts);
+                        params.push("fitted_by=laxity report (default options)".into());
+                        matrices.push((
+                            None,
+                            v.fit.to_record(&ds.subject, ds.sources.clone(), params),
+                        ));
+                    }
+                    validations.push((knee_label(ds, true), v));
+                }
+                Err(e) => notes.push(format!(
+                    "{} at {f}°: not fitted or validated: {e}",
+                    knee_label(ds, true)
+                )),
+            }
+        }
+    }
+    let matrices = &matrices[..];
     let recs: Vec<MatrixRecord> = matrices.iter().map(|m| m.1.clone()).collect();
     let mut sorted: Vec<&(Option<Source>, MatrixRecord)> = matrices.iter().collect();
     sorted.sort_by(|a, b| {
@@ -922,6 +1016,13 @@ pub fn from_inputs(
         provenance,
         ..Default::default()
     };
+    if !validations.is_empty() {
+        d.cv_table = Some(cv_table(&validations));
+    }
+    if !notes.is_empty() {
+        d.missing_reasons
+            .push(("validation".into(), notes.join("; ")));
+    }
     // PAD of every matrix.
     for (i, (_, r)) in sorted.iter().enumerate() {
         let c = crate::spd::from_array(&r.compliance);
