@@ -459,28 +459,19 @@ fn num(v: &serde_json::Value, k: &str) -> i64 {
     v[k].as_i64().unwrap_or_else(|| panic!("no {k} in {v}"))
 }
 
-#[test]
-fn report_renders_every_figure_in_headless_chromium() {
-    let work = scratch("full");
-    let data = report_data();
-    let page = report::build_page(&data);
+/// Write the report of `data`, then check it as XML and in the browser: every
+/// expected figure drawn with its data marks, fonts loaded, no console message.
+/// Returns the page path.
+fn write_and_check(work: &Path, data: &ReportData, kinds: &[&str]) -> PathBuf {
+    let page = report::build_page(data);
     let expected = figure_ids(&page);
-    let path = report::write(&work, &data).unwrap();
+    let path = report::write(work, data).unwrap();
     let html = std::fs::read_to_string(&path).unwrap();
 
     // Each kind of figure is there.
-    for kind in [
-        "curves",
-        "matrix",
-        "scatter",
-        "bland-altman",
-        "springs",
-        "bars",
-    ] {
+    for kind in kinds {
         assert!(expected.iter().any(|(_, k)| k == kind), "no {kind} figure");
     }
-    // Both knees overlaid on the Lachman plot, 3 matrices.
-    assert!(expected.iter().filter(|(_, k)| k == "matrix").count() == 3);
 
     // Every SVG is well-formed XML with the SVG namespace, one per figure.
     let all = svgs(&html);
@@ -498,9 +489,6 @@ fn report_renders_every_figure_in_headless_chromium() {
             Some("http://www.w3.org/2000/svg")
         );
     }
-    // The nasty pseudonym arrived escaped, never raw.
-    assert!(!html.contains(NASTY));
-    assert!(html.contains("S&lt;01&gt; &amp; &quot;K&quot; &#39;x&#39;"));
     // Nothing refers outside the page.
     assert_eq!(
         html.matches("://").count(),
@@ -537,7 +525,7 @@ fn report_renders_every_figure_in_headless_chromium() {
     assert!(text.contains("Compliance matrices") && text.contains("N·m"));
 
     // The browser: DOM after scripts, console messages.
-    let run = chromium_run(&path, &work, &["--dump-dom".into()]);
+    let run = chromium_run(&path, work, &["--dump-dom".into()]);
     let console = console_lines(&run.stderr);
     assert!(console.is_empty(), "console messages: {console:#?}");
     let r = self_check(&run.stdout);
@@ -589,18 +577,58 @@ fn report_renders_every_figure_in_headless_chromium() {
                 assert!(t("circle") >= points_of(f) && t("line") >= 3, "{f}")
             }
             "springs" => assert!(t("line") >= 6, "spring lines: {f}"),
-            "bars" => assert!(t("rect") >= 3 + 2, "bars: {f}"),
+            "bars" => {
+                // Frame, background and one bar per SSD the data determined.
+                let k: usize = f["id"].as_str().unwrap()[4..].parse().unwrap();
+                let known = data.clinical[k].ssd().iter().flatten().count() as i64;
+                assert!(known > 0 && t("rect") >= 2 + known, "bars: {f}");
+            }
             k => panic!("unexpected kind {k}"),
         }
     }
-    // Lachman plot: 3 force cues × 2 knees marked.
-    let lach = figs
-        .iter()
-        .find(|f| f["id"].as_str().unwrap().starts_with("curve-lachman"))
-        .expect("Lachman plot");
-    assert!(lach["tags"]["circle"].as_i64().unwrap() >= 6, "{lach}");
+    // Lachman plots: a ring at every force cue each knee reached (as in the clinical table).
+    for c in &data.clinical {
+        let id = format!("curve-lachman-{}", (c.flexion_deg * 10.0).round() as i64);
+        let lach = figs
+            .iter()
+            .find(|f| f["id"] == id.as_str())
+            .expect("Lachman plot");
+        let reached = c
+            .levels
+            .iter()
+            .map(|l| l.att_reference_mm.is_some() as i64 + l.att_other_mm.is_some() as i64)
+            .sum::<i64>();
+        assert!(reached >= 2, "{c:?}");
+        assert!(
+            lach["tags"]["circle"].as_i64().unwrap() >= reached,
+            "{lach}"
+        );
+    }
     assert_eq!(r["ok"], serde_json::Value::Bool(true));
     assert!(run.stdout.contains("figures drawn"));
+
+    path
+}
+
+const ALL_KINDS: [&str; 6] = [
+    "curves",
+    "matrix",
+    "scatter",
+    "bland-altman",
+    "springs",
+    "bars",
+];
+
+#[test]
+fn report_renders_every_figure_in_headless_chromium() {
+    let work = scratch("full");
+    let data = report_data();
+    let path = write_and_check(&work, &data, &ALL_KINDS);
+    let html = std::fs::read_to_string(&path).unwrap();
+    // 3 matrices given; the nasty pseudonym arrived escaped, never raw.
+    assert_eq!(data.matrices.len(), 3);
+    assert!(!html.contains(NASTY));
+    assert!(html.contains("S&lt;01&gt; &amp; &quot;K&quot; &#39;x&#39;"));
 
     // Screenshot: a PNG of the window size with real content.
     let shot = work.join("report.png");
@@ -762,4 +790,51 @@ fn report_command_writes_the_page_and_prints_its_path() {
     let err = String::from_utf8(out.stderr).unwrap();
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("bad.json:"), "{err}");
+}
+
+/// The real pipeline: the simulator's two knees (intact and ACL-deficient) at
+/// 30°, fitted, validated and decomposed by the report's builders, then rendered.
+#[test]
+fn simulated_knees_report_renders_in_headless_chromium() {
+    let work = scratch("sim");
+    let cfg = laxity_host::simulate::SimConfig {
+        flexion_deg: vec![30.0],
+        ..Default::default()
+    };
+    let datasets = laxity_host::simulate::run(&cfg).unwrap();
+    assert_eq!(datasets.len(), 2);
+    let data = report::from_inputs(&datasets, &[]);
+    // Fitted by the report (no matrix file given), one per condition.
+    assert_eq!(data.matrices.len(), 2, "{:?}", data.missing_reasons);
+    assert_eq!(data.springs.len(), 2);
+    assert!(data.cv_table.is_some());
+    assert_eq!(data.clinical.len(), 1);
+    // ACL-deficient knee is laxer in the simulator: positive SSD at every cue reached.
+    for s in data.clinical[0].ssd().into_iter().flatten() {
+        assert!(s > 0.0, "SSD {s}");
+    }
+    let path = write_and_check(
+        &work,
+        &data,
+        &[
+            "curves",
+            "matrix",
+            "springs",
+            "bars",
+            "scatter",
+            "bland-altman",
+        ],
+    );
+    let shot = work.join("sim.png");
+    chromium_run(
+        &path,
+        &work,
+        &[
+            format!("--screenshot={}", shot.display()),
+            "--window-size=1400,2400".into(),
+        ],
+    );
+    assert!(std::fs::read(&shot)
+        .unwrap()
+        .starts_with(b"\x89PNG\r\n\x1a\n"));
 }

@@ -189,7 +189,7 @@ figcaption b{color:var(--ink)}
 .tablebox{background:var(--card);border:1px solid var(--line);border-radius:6px;padding:10px 14px;margin:12px 0;overflow-x:auto;break-inside:avoid;page-break-inside:avoid}
 table{border-collapse:collapse;font-size:13px}
 caption{text-align:left;font-weight:bold;padding:2px 0 8px}
-th{text-align:left;font-weight:bold;border-bottom:2px solid var(--line);padding:5px 10px;white-space:nowrap;background:#f6f8fa}
+th{text-align:left;font-weight:bold;border-bottom:2px solid var(--line);padding:5px 10px;background:#f6f8fa;vertical-align:bottom;min-width:4em}
 td{border-bottom:1px solid #eaeef2;padding:4px 10px;vertical-align:top}
 td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 td.muted{color:#8c959f}

@@ -364,7 +364,7 @@ pub fn build_page(d: &ReportData) -> Page {
     let mut s = Section {
         id: "agreement".into(),
         title: "Agreement (Bland–Altman)".into(),
-        intro: vec!["Differences between two methods against their mean. Solid: bias; shaded: dispersion band; dashed: limits of agreement, as stated on each plot.".into()],
+        intro: vec!["Differences between two methods against the reference value (or their mean, as each horizontal axis says). Solid: bias (median); shaded: 40th–60th percentile band; dashed: limits of agreement at the 2.5th and 97.5th percentiles (MATLAB prctile convention), as labelled on each plot.".into()],
         ..Default::default()
     };
     for (p, cap) in &d.bland_altman {
@@ -816,11 +816,11 @@ pub fn cv_table(v: &[(String, crate::validate::GroupValidation)]) -> Table {
         None => Cell::muted("–"),
     };
     let mut header = vec!["knee".to_string(), "flexion (deg)".into(), "folds".into()];
-    header.extend(Axis::ALL.map(|a| format!("NRMSE {a} (%)")));
-    header.push("r / slope / intercept, translations".into());
-    header.push("r / slope / intercept, rotations".into());
+    header.extend(Axis::ALL.map(|a| format!("{a} (%)")));
+    header.push("translations: r / slope / intercept".into());
+    header.push("rotations: r / slope / intercept".into());
     Table {
-        caption: "Leave-k-out cross-validation (position-control tests)".into(),
+        caption: "Leave-k-out cross-validation of the position-control tests: NRMSE per DoF".into(),
         header,
         rows: v
             .iter()
