@@ -23,6 +23,7 @@ pub mod ports;
 pub mod preprocess;
 pub mod pseudonym;
 pub mod record;
+pub mod report;
 pub mod session;
 pub mod simulate;
 pub mod spd;

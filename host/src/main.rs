@@ -87,6 +87,11 @@ const COMMANDS: &[Entry] = &[
         "Lachman numbers: ATT at 67/89/134 N and max, compliance index, SSD",
         laxity_host::clinical::cmd,
     ),
+    (
+        "report",
+        "write a self-contained HTML report with plots",
+        laxity_host::report::cmd_report,
+    ),
 ];
 
 fn cmd_version(_: lexopt::Parser) -> Result<()> {
