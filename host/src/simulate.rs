@@ -5,8 +5,10 @@
 //! Library entry point: [`run`] (or [`run_detailed`] for the truth and the
 //! reversal log). [`SimConfig::default`] is the demo's set-up: the built-in
 //! `thesis` specimen, intact and ACL-deficient, flexion 0, 15, 30, 60 and 90°,
-//! all protocols, 100 Hz (about 3 s per condition in release mode, see the
-//! `simulate` bench), deterministic for a seed.
+//! all protocols, 100 Hz (about 0.1 s per condition in release mode, see the
+//! `simulate` bench), deterministic for a seed. The noise of a (condition,
+//! population member) pair is drawn from its own stream of the seed, so it
+//! does not depend on which other conditions or members are simulated.
 //!
 //! Order of a session (one condition): for each flexion angle, a neutral hold,
 //! then the single-DoF tests ML+, ML−, AP+, AP−, PD+, PD−, AA+, AA−, IE+, IE−
@@ -75,6 +77,11 @@ pub struct SimConfig {
     /// Number of virtual specimens: 1 = the nominal specimen; more = perturbed
     /// population members `NAME#1..=N` (affine-invariant, `variation_sd`).
     pub population: usize,
+    /// `Some(k)`: only population member `k` (1-based, `NAME#k`) of the
+    /// population drawn from `seed`; `population` is then ignored. Member `k`
+    /// is the same knee (and, for a condition, the same data) whether it is
+    /// simulated alone or as part of a population.
+    pub member: Option<usize>,
     /// Standard deviation of the population perturbation (dimensionless, log scale).
     pub variation_sd: f64,
     /// Neutral-pose segment before each test, outside the test (s).
@@ -97,6 +104,7 @@ impl Default for SimConfig {
             hysteresis: false,
             sensor: SensorModel::thesis_rig(),
             population: 1,
+            member: None,
             variation_sd: 0.1,
             neutral_hold_s: 1.0,
             pre_hold_s: 0.5,
@@ -147,7 +155,10 @@ impl SimConfig {
                     format!("{:?}", self.sensor)
                 }
             ),
-            format!("population={}", self.population),
+            match self.member {
+                Some(k) => format!("member={k}"),
+                None => format!("population={}", self.population),
+            },
             format!("variation_sd={}", self.variation_sd),
             format!("neutral_hold_s={}", self.neutral_hold_s),
             format!("pre_hold_s={}", self.pre_hold_s),
@@ -176,6 +187,9 @@ impl SimConfig {
         }
         if self.population == 0 {
             return Err(Error::new("population must be at least 1"));
+        }
+        if self.member == Some(0) {
+            return Err(Error::new("population members are numbered from 1"));
         }
         if !(self.variation_sd >= 0.0 && self.variation_sd <= 1.0) {
             return Err(Error::new(format!(
@@ -242,23 +256,29 @@ pub fn run_detailed(cfg: &SimConfig) -> Result<Vec<SimulatedDataset>> {
     cfg.validate()?;
     let mut out = Vec::new();
     // Population member k draws its perturbation from (seed, k) only, so the
-    // same virtual knee is used for every condition (before and after the cut).
-    let mut members: Vec<Vec<Specimen>> = Vec::new(); // [condition][member]
+    // same virtual knee is used for every condition (before and after the cut)
+    // and whether it is simulated alone (`member`) or in a population.
+    let numbers: Vec<usize> = match cfg.member {
+        Some(k) => vec![k],
+        None if cfg.population == 1 => vec![0], // 0: the nominal specimen
+        None => (1..=cfg.population).collect(),
+    };
+    let mut members: Vec<Vec<(usize, Specimen)>> = Vec::new(); // [condition][member]
     for cond in &cfg.conditions {
         let nominal = Specimen::load(&cfg.specimen, cond)?;
-        if cfg.population == 1 {
-            members.push(vec![nominal]);
-        } else {
-            let mut row = Vec::with_capacity(cfg.population);
-            for k in 1..=cfg.population {
+        let mut row = Vec::with_capacity(numbers.len());
+        for &k in &numbers {
+            if k == 0 {
+                row.push((0, nominal.clone()));
+            } else {
                 let mut r = Rng::new(cfg.seed ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
-                row.push(nominal.perturbed(&mut r, cfg.variation_sd, k)?);
+                row.push((k, nominal.perturbed(&mut r, cfg.variation_sd, k)?));
             }
-            members.push(row);
         }
+        members.push(row);
     }
     for (ci, row) in members.iter().enumerate() {
-        for (mi, sp) in row.iter().enumerate() {
+        for (k, sp) in row {
             let (lo, hi) = sp.flexion_range();
             if let Some(f) = cfg.flexion_deg.iter().find(|f| !(**f >= lo && **f <= hi)) {
                 return Err(Error::new(format!(
@@ -266,14 +286,21 @@ pub fn run_detailed(cfg: &SimConfig) -> Result<Vec<SimulatedDataset>> {
                     sp.name
                 )));
             }
-            let seed = cfg
-                .seed
-                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                .wrapping_add((ci as u64) << 32 | mi as u64);
+            // Noise stream of (seed, condition, member): independent of the
+            // other conditions and members asked for in the same run.
+            let seed = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ^ fnv1a(sp.condition.as_bytes()).wrapping_add(*k as u64);
             out.push(simulate_one(cfg, sp, &cfg.conditions[ci], seed)?);
         }
     }
     Ok(out)
+}
+
+/// FNV-1a hash (64 bit) of a condition name, to seed its noise stream.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xCBF2_9CE4_8422_2325, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01B3)
+    })
 }
 
 fn simulate_one(

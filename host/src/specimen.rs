@@ -9,7 +9,10 @@
 //!   (thesis Tables 4.2–4.5, compiled in). Each printed matrix is repaired to
 //!   the nearest SPD matrix in scaled coordinates `G C G`, `G = diag(1,1,1,ℓ,ℓ,ℓ)`
 //!   (Higham; eigenvalues clipped to [`REPAIR_FLOOR_REL`] of the largest), and
-//!   the distance moved is kept ([`RepairedTable`], [`repair_report`]).
+//!   the distance moved is kept ([`RepairedTable`], [`repair_report`], printed
+//!   by `laxity simulate --repair-report`), together with the distance to the
+//!   positive semi-definite cone (what the data alone require: the norm of the
+//!   negative eigenvalues) so that the part due to the chosen floor is visible.
 //! * **Interpolation across flexion** ([`Specimen::compliance_at`]):
 //!   log-Euclidean in scaled coordinates (`crate::spd`), SPD at every angle and
 //!   equal to the repaired table at a tabulated angle.
@@ -72,7 +75,16 @@ pub struct RepairedTable {
     pub repaired: Mat6,
     /// Smallest eigenvalue of the printed matrix in scaled coordinates (mm/N).
     pub min_eigenvalue_before: f64,
-    /// Frobenius distance moved in scaled coordinates (mm/N).
+    /// Frobenius distance from the printed matrix to the cone of positive
+    /// semi-definite matrices, scaled coordinates (mm/N): `√Σ min(λᵢ, 0)²` over
+    /// the scaled eigenvalues. The least any repair must move it, whatever the
+    /// floor (0 for a matrix positive definite as printed).
+    pub distance_to_psd: f64,
+    /// Eigenvalue floor actually applied, scaled coordinates (mm/N):
+    /// [`REPAIR_FLOOR_REL`] times the largest scaled eigenvalue.
+    pub floor: f64,
+    /// Frobenius distance moved in scaled coordinates (mm/N) by the repair with
+    /// the floor (eigenvalues below `floor` raised to it).
     pub distance: f64,
     /// `distance` relative to the Frobenius norm of the scaled printed matrix.
     pub relative_distance: f64,
@@ -274,8 +286,14 @@ pub fn published_tables() -> Result<Vec<PrintedTable>> {
 
 /// Repair one printed matrix (nearest SPD in scaled coordinates with `ell_mm`).
 pub fn repair(t: &PrintedTable, ell_mm: f64) -> Result<RepairedTable> {
-    let r = spd::nearest_spd_compliance(&spd::from_array(&t.compliance), ell_mm, REPAIR_FLOOR_REL)
-        .map_err(|e| e.context(format!("matrix at {} deg ({})", t.flexion_deg, t.condition)))?;
+    let what = || format!("matrix at {} deg ({})", t.flexion_deg, t.condition);
+    let printed = spd::from_array(&t.compliance);
+    let r = spd::nearest_spd_compliance(&printed, ell_mm, REPAIR_FLOOR_REL)
+        .map_err(|e| e.context(what()))?;
+    // Floor 0: clip the negative eigenvalues only (Higham's nearest PSD matrix).
+    let psd = spd::nearest_spd_compliance(&printed, ell_mm, 0.0).map_err(|e| e.context(what()))?;
+    let largest =
+        spd::sym_eigen(&spd::symmetrize(&spd::scale_compliance(&printed, ell_mm))).0[DOF - 1];
     // An unmoved matrix is kept bit for bit (not passed through the scaling).
     let repaired = if r.distance == 0.0 {
         t.compliance
@@ -286,6 +304,8 @@ pub fn repair(t: &PrintedTable, ell_mm: f64) -> Result<RepairedTable> {
         printed: t.clone(),
         repaired,
         min_eigenvalue_before: r.min_eigenvalue_before,
+        distance_to_psd: psd.distance,
+        floor: REPAIR_FLOOR_REL * largest,
         distance: r.distance,
         relative_distance: r.relative_distance,
         ell_mm,
@@ -300,30 +320,44 @@ pub fn repaired_published(ell_mm: f64) -> Result<Vec<RepairedTable>> {
         .collect()
 }
 
-/// The repair table as text (one line per printed matrix): flexion, condition,
-/// smallest eigenvalue before (scaled, mm/N), distance moved (scaled, mm/N)
-/// and relative distance.
+/// The repair table as text (one line per matrix): condition, flexion,
+/// smallest scaled eigenvalue as printed, whether the printed matrix is
+/// positive definite, its distance to the positive semi-definite cone (the
+/// least any repair must move it), the floor applied, the distance actually
+/// moved and that distance relative to the matrix's norm. Every number in
+/// scaled coordinates, mm/N (Frobenius norms).
 pub fn repair_report(rows: &[RepairedTable]) -> String {
     let ell = rows
         .first()
         .map_or(DEFAULT_CHARACTERISTIC_LENGTH_MM, |r| r.ell_mm);
     let mut s = format!(
-        "SPD repair of the printed compliance matrices, scaled coordinates G C G, G = diag(1,1,1,l,l,l), l = {ell} mm;\n\
-         eigenvalue floor {REPAIR_FLOOR_REL:e} x largest; eigenvalues and distances in mm/N (Frobenius)\n\
-         {:>8}  {:<14} {:>14} {:>6} {:>12} {:>12}\n",
-        "flex_deg", "condition", "min_eig_before", "SPD?", "distance", "relative"
+        "SPD repair of the printed compliance matrices in scaled coordinates G C G, G = diag(1,1,1,l,l,l), l = {ell} mm\n\
+         (translations mm/N, couplings 1/N x l, rotations rad/(N mm) x l^2: every entry and eigenvalue in mm/N);\n\
+         repair: eigenvalues below floor = {REPAIR_FLOOR_REL:e} x largest raised to the floor (Higham); distances are Frobenius norms in mm/N.\n\
+         to_psd = distance to the nearest positive semi-definite matrix (the least any repair must move it); moved = distance actually moved.\n\
+         {:<14} {:>8} {:>19} {:>6} {:>16} {:>14} {:>14} {:>10}\n",
+        "condition",
+        "flex_deg",
+        "min_eig_mm_per_N",
+        "PD?",
+        "to_psd_mm_per_N",
+        "floor_mm_per_N",
+        "moved_mm_per_N",
+        "moved_rel"
     );
     for r in rows {
         s.push_str(&format!(
-            "{:>8}  {:<14} {:>14.4e} {:>6} {:>12.4e} {:>12.4e}\n",
-            r.printed.flexion_deg,
+            "{:<14} {:>8} {:>19.4e} {:>6} {:>16.4e} {:>14.4e} {:>14.4e} {:>10.3e}\n",
             r.printed.condition,
+            r.printed.flexion_deg,
             r.min_eigenvalue_before,
             if r.min_eigenvalue_before > 0.0 {
                 "yes"
             } else {
                 "no"
             },
+            r.distance_to_psd,
+            r.floor,
             r.distance,
             r.relative_distance
         ));
@@ -332,11 +366,35 @@ pub fn repair_report(rows: &[RepairedTable]) -> String {
         .iter()
         .filter(|r| !(r.min_eigenvalue_before > 0.0))
         .count();
+    let n_moved = rows.iter().filter(|r| r.distance > 0.0).count();
     s.push_str(&format!(
-        "{n_bad} of {} printed matrices are not positive definite\n",
+        "{n_bad} of {} printed matrices are not positive definite; {n_moved} moved by the repair (the others are kept bit for bit)\n",
         rows.len()
     ));
     s
+}
+
+/// The repairs of every matrix of `NAME|FILE` (all conditions, file order):
+/// the built-in `thesis` tables or a user file.
+pub fn repairs_of(spec: &str) -> Result<Vec<RepairedTable>> {
+    let ell = DEFAULT_CHARACTERISTIC_LENGTH_MM;
+    if spec == THESIS_SPECIMEN {
+        return repaired_published(ell);
+    }
+    let p = Path::new(spec);
+    if !p.exists() {
+        return Err(Error::new(format!(
+            "--specimen: `{spec}` is neither the built-in specimen `{THESIS_SPECIMEN}` nor an existing file"
+        )));
+    }
+    let bytes = std::fs::read(p).map_err(|e| Error::file(p, format!("cannot read: {e}")))?;
+    let text = std::str::from_utf8(&bytes).map_err(|_| Error::file(p, "is not UTF-8 text"))?;
+    let origin = p.display().to_string();
+    parse_tables(text, &origin)?
+        .tables
+        .iter()
+        .map(|t| repair(t, ell).map_err(|e| e.context(&origin)))
+        .collect()
 }
 
 // ---------------------------------------------------------------------------

@@ -103,6 +103,25 @@ fn repair_makes_every_matrix_spd_and_reports_the_scaled_frobenius_distance() {
         // The floor: smallest repaired eigenvalue (scaled) is at least floor × largest.
         let ev = SymmetricEigen::new(g * na(&r.repaired) * g).eigenvalues;
         assert!(ev.min() >= specimen::REPAIR_FLOOR_REL * ev.max() * (1.0 - 1e-9));
+        // Distance to the PSD cone: the norm of the negative scaled eigenvalues
+        // (nalgebra directly); zero exactly for the positive definite ones and
+        // never more than what the repair moved.
+        let before = SymmetricEigen::new(g * na(&r.printed.compliance) * g).eigenvalues;
+        let to_psd = before
+            .iter()
+            .map(|v| v.min(0.0).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            (to_psd - r.distance_to_psd).abs() <= 1e-9 * to_psd.max(1e-12),
+            "to_psd {to_psd} vs {}",
+            r.distance_to_psd
+        );
+        assert_eq!(r.distance_to_psd == 0.0, min_before > 0.0);
+        assert!(r.distance_to_psd <= r.distance * (1.0 + 1e-9));
+        assert!((r.floor - specimen::REPAIR_FLOOR_REL * before.max()).abs() <= 1e-9 * r.floor);
+        // Moved if and only if an eigenvalue was below the floor.
+        assert_eq!(r.distance > 0.0, min_before < r.floor);
     }
     assert_eq!(moved_not_pd, 7);
     let report = specimen::repair_report(&rows);
@@ -538,6 +557,122 @@ fn clinical_tests_follow_their_profiles_with_flexion_held() {
 }
 
 #[test]
+fn position_tests_move_at_the_thesis_speeds() {
+    let rate = 20.0;
+    let cfg = SimConfig {
+        conditions: vec!["intact".into()],
+        flexion_deg: vec![30.0],
+        protocols: Protocols {
+            position: true,
+            fe: true,
+            lachman: false,
+            pivot: false,
+        },
+        sample_rate_hz: rate,
+        ..SimConfig::ideal_linear()
+    };
+    let s = &run_detailed(&cfg).unwrap()[0];
+    let n_pre = (cfg.pre_hold_s * rate).round() as usize;
+    let x0 = rz_from_flexion_deg(30.0);
+    let mut seen = 0;
+    for t in &s.dataset.tests {
+        let TestKind::SingleDof { axis, direction } = t.kind else {
+            continue;
+        };
+        // The thesis: 0.33 mm/s, 0.10 mm/s for PD, 0.33 deg/s for rotations.
+        let v = match axis {
+            Axis::PD => 0.10,
+            Axis::AP | Axis::ML => 0.33,
+            _ => 0.33 * std::f64::consts::PI / 180.0,
+        };
+        let i = axis.index();
+        let base = if axis == Axis::FE { x0 } else { 0.0 };
+        let r = s
+            .reversals
+            .iter()
+            .find(|r| r.kind == t.kind && r.flexion_deg == 30.0)
+            .unwrap();
+        let c: Vec<f64> = t
+            .displacement
+            .iter()
+            .map(|x| direction.sign() * (x[i] - base))
+            .collect();
+        for k in 0..n_pre {
+            assert_eq!(c[k], 0.0, "{}: pre-hold at neutral", t.kind);
+        }
+        // Outward at +v from the last pre-hold sample (the step into the
+        // reversal may be clamped at the ultimate pose).
+        for k in (n_pre - 1)..(r.sample - 1) {
+            let step = c[k + 1] - c[k];
+            assert!(
+                (step - v / rate).abs() <= 1e-9 * v,
+                "{} sample {k}: step {step}",
+                t.kind
+            );
+        }
+        let last = c[r.sample] - c[r.sample - 1];
+        assert!(
+            last > 0.0 && last <= v / rate * (1.0 + 1e-9),
+            "{}: {last}",
+            t.kind
+        );
+        // Back at −v (the last step may be shorter), ending at neutral.
+        for k in r.sample..t.len() - 2 {
+            let step = c[k + 1] - c[k];
+            assert!(
+                (step + v / rate).abs() <= 1e-9 * v,
+                "{} sample {k}: step {step}",
+                t.kind
+            );
+        }
+        assert_eq!(*c.last().unwrap(), 0.0);
+        seen += 1;
+    }
+    assert_eq!(seen, 12);
+}
+
+#[test]
+fn pivot_shift_with_varying_ratio_visits_the_four_moment_quadrants() {
+    let cfg = SimConfig {
+        conditions: vec!["intact".into()],
+        flexion_deg: vec![60.0],
+        protocols: Protocols {
+            position: false,
+            fe: false,
+            lachman: false,
+            pivot: true,
+        },
+        pivot_varying_ratio: true,
+        ..SimConfig::ideal_linear()
+    };
+    let s = &run_detailed(&cfg).unwrap()[0];
+    let t = &s.dataset.tests[0];
+    assert_eq!(t.kind, TestKind::PivotShift);
+    let quadrants: Vec<(f64, f64)> = s
+        .reversals
+        .iter()
+        .map(|r| (t.load[r.sample][3], t.load[r.sample][4]))
+        .collect();
+    // ±10 N·m = ±10 000 N·mm on A-A and I-E, each sign combination once.
+    assert_eq!(
+        quadrants,
+        vec![
+            (10_000.0, 10_000.0),
+            (10_000.0, -10_000.0),
+            (-10_000.0, 10_000.0),
+            (-10_000.0, -10_000.0)
+        ]
+    );
+    // The moment ratio varies: AA and IE differ on many samples.
+    assert!(t.load.iter().filter(|f| f[3] != f[4]).count() > t.len() / 3);
+    // Never beyond ±10 N·m on either axis.
+    assert!(t
+        .load
+        .iter()
+        .all(|f| f[3].abs() <= 10_000.0 && f[4].abs() <= 10_000.0));
+}
+
+#[test]
 fn sensors_quantise_loads_at_the_thesis_resolution() {
     let cfg = SimConfig {
         conditions: vec!["intact".into()],
@@ -572,6 +707,214 @@ fn sensors_quantise_loads_at_the_thesis_resolution() {
         "noise and ramp should visit many levels"
     );
     let _ = SensorModel::thesis_rig();
+}
+
+#[test]
+fn sensors_quantise_displacements_at_the_encoder_resolution() {
+    let cfg = SimConfig {
+        conditions: vec!["intact".into()],
+        flexion_deg: vec![30.0],
+        protocols: Protocols {
+            position: false,
+            fe: false,
+            lachman: true,
+            pivot: true,
+        },
+        ..SimConfig::default()
+    };
+    let s = &run(&cfg).unwrap()[0];
+    // Independent of the code: one count of a 14-bit encoder, and that count
+    // through the 100 mm lever for translations.
+    let step = 2.0 * std::f64::consts::PI / 16384.0;
+    let t_step = 100.0 * step;
+    let mut levels = std::collections::BTreeSet::new();
+    for t in &s.tests {
+        for x in &t.displacement {
+            for (k, v) in x.iter().enumerate() {
+                let q = v / if k < 3 { t_step } else { step };
+                assert!(
+                    (q - q.round()).abs() < 1e-6,
+                    "{} axis {k}: {v} is not a multiple of the encoder step",
+                    t.kind
+                );
+                if k == 0 {
+                    levels.insert(q.round() as i64);
+                }
+            }
+        }
+    }
+    assert!(levels.len() > 20, "the AP ramp should visit many counts");
+}
+
+/// `S = log(C̃^-½ C̃' C̃^-½)` recovered from a nominal and a perturbed matrix
+/// (scaled coordinates, nalgebra).
+fn recovered_perturbation(nominal: &Mat6, member: &Mat6) -> Matrix6<f64> {
+    let g = Matrix6::from_diagonal(&nalgebra::Vector6::new(1.0, 1.0, 1.0, 80.0, 80.0, 80.0));
+    let a = g * na(nominal) * g;
+    let b = g * na(member) * g;
+    let e = SymmetricEigen::new(a);
+    let ih = e.eigenvectors
+        * Matrix6::from_diagonal(&e.eigenvalues.map(|v| 1.0 / v.sqrt()))
+        * e.eigenvectors.transpose();
+    let inner = ih * b * ih;
+    let inner = (inner + inner.transpose()) * 0.5;
+    let f = SymmetricEigen::new(inner);
+    f.eigenvectors
+        * Matrix6::from_diagonal(&f.eigenvalues.map(f64::ln))
+        * f.eigenvectors.transpose()
+}
+
+#[test]
+fn a_population_member_is_the_same_knee_alone_or_in_a_population_and_in_every_condition() {
+    let base = SimConfig {
+        flexion_deg: vec![30.0],
+        protocols: Protocols {
+            position: false,
+            fe: false,
+            lachman: true,
+            pivot: false,
+        },
+        variation_sd: 0.2,
+        seed: 11,
+        ..SimConfig::default()
+    };
+    let pop = run_detailed(&SimConfig {
+        population: 3,
+        ..base.clone()
+    })
+    .unwrap();
+    assert_eq!(pop.len(), 6);
+    for cond in ["intact", "acl_deficient"] {
+        // Alone, in one condition only: same specimen and same (noisy) data as
+        // member 2 of the two-condition population run.
+        let alone = run_detailed(&SimConfig {
+            member: Some(2),
+            conditions: vec![cond.into()],
+            ..base.clone()
+        })
+        .unwrap();
+        assert_eq!(alone.len(), 1);
+        let p = pop
+            .iter()
+            .find(|s| s.specimen.name == "thesis#2" && s.dataset.subject.condition == cond)
+            .unwrap();
+        assert_eq!(alone[0].specimen.knots, p.specimen.knots);
+        assert_eq!(alone[0].dataset.tests, p.dataset.tests);
+    }
+    // The same S in both conditions and at every tabulated angle; another
+    // member has another S.
+    let nominal: Vec<Specimen> = ["intact", "acl_deficient"]
+        .iter()
+        .map(|c| Specimen::thesis(c).unwrap())
+        .collect();
+    let member = |name: &str, cond: &str| {
+        &pop.iter()
+            .find(|s| s.specimen.name == name && s.dataset.subject.condition == cond)
+            .unwrap()
+            .specimen
+    };
+    let s_ref = recovered_perturbation(
+        &nominal[0].knots[0].1,
+        &member("thesis#2", "intact").knots[0].1,
+    );
+    assert!(
+        s_ref.norm() > 0.1,
+        "a perturbation of sd 0.2 is not tiny: {}",
+        s_ref.norm()
+    );
+    for (ci, cond) in ["intact", "acl_deficient"].iter().enumerate() {
+        for (k, (_, c)) in member("thesis#2", cond).knots.iter().enumerate() {
+            let s = recovered_perturbation(&nominal[ci].knots[k].1, c);
+            assert!((s - s_ref).norm() <= 1e-6 * s_ref.norm(), "{cond} knot {k}");
+        }
+    }
+    let other = recovered_perturbation(
+        &nominal[0].knots[0].1,
+        &member("thesis#3", "intact").knots[0].1,
+    );
+    assert!((other - s_ref).norm() > 0.1 * s_ref.norm());
+    // Member 0 does not exist.
+    assert!(run_detailed(&SimConfig {
+        member: Some(0),
+        ..base
+    })
+    .is_err());
+}
+
+#[test]
+fn the_simulator_runs_the_shared_knee_core_of_the_emulated_board() {
+    // The emulated board builds its knee as `Knee::new(expand_upper(printed
+    // 30° intact, 1e-5), X0 = pure 30° flexion, 0)` (firmware
+    // `chips::rig::knee_intact_30`) and checks it against this copy of the
+    // tables. Rebuild that knee here from the copy, with the shared core.
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../tests/data/thesis_compliance_tables.json"
+    ))
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let scale = v["scale"].as_f64().unwrap();
+    let entry = v["matrices"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["flexion_deg"].as_f64() == Some(30.0) && m["condition"] == "intact")
+        .unwrap();
+    let rows: Vec<Vec<f64>> = entry["upper_triangle"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect();
+    let refs: [&[f64]; DOF] = std::array::from_fn(|i| rows[i].as_slice());
+    let printed = laxity_shared::knee::expand_upper(&refs, scale);
+    // The compiled-in tables of the simulator are the same printed matrix.
+    let ours = specimen::published_tables().unwrap();
+    let p30 = ours
+        .iter()
+        .find(|t| t.flexion_deg == 30.0 && t.condition == "intact")
+        .unwrap();
+    assert_eq!(p30.compliance, printed);
+    // The simulator's 30° intact knee is the repaired matrix, which differs
+    // from the board's printed one by exactly the reported repair distance.
+    let cfg = SimConfig {
+        conditions: vec!["intact".into()],
+        flexion_deg: vec![30.0],
+        protocols: Protocols {
+            position: false,
+            fe: false,
+            lachman: true,
+            pivot: true,
+        },
+        ..SimConfig::ideal_linear()
+    };
+    let sim = &run_detailed(&cfg).unwrap()[0];
+    let truth = sim.truth[0].1;
+    let rep = sim
+        .specimen
+        .repairs
+        .iter()
+        .find(|r| r.printed.flexion_deg == 30.0)
+        .unwrap();
+    let g = Matrix6::from_diagonal(&nalgebra::Vector6::new(1.0, 1.0, 1.0, 80.0, 80.0, 80.0));
+    let d = (g * (na(&truth) - na(&printed)) * g).norm();
+    assert!((d - rep.distance).abs() <= 1e-9 * d.max(1e-300));
+    // Given the same matrix, the board's construction of the knee reproduces
+    // every sample of the simulator bit for bit: one core, not two.
+    let mut x0 = [0.0; DOF];
+    x0[Axis::FE.index()] = rz_from_flexion_deg(30.0);
+    for t in &sim.dataset.tests {
+        let mut board = laxity_shared::knee::Knee::new(truth, x0, [0.0; DOF]).unwrap();
+        for (f, x) in t.load.iter().zip(&t.displacement) {
+            assert_eq!(&board.displacement_under(f), x, "{}", t.kind);
+        }
+    }
 }
 
 #[test]
@@ -765,6 +1108,114 @@ fn bad_arguments_give_one_line_errors() {
     let r = laxity(&["simulate", "--protocol", "lachman", "--out", &o]);
     assert!(!r.status.success());
     assert_eq!(std::fs::read(&out).unwrap(), b"keep");
+}
+
+#[test]
+fn repair_report_command_prints_every_matrix_with_its_numbers() {
+    let o = laxity(&["simulate", "--repair-report"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let rows = specimen::repaired_published(80.0).unwrap();
+    let lines: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("intact") || l.starts_with("acl_deficient"))
+        .collect();
+    assert_eq!(lines.len(), 14, "{text}");
+    for (l, r) in lines.iter().zip(&rows) {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        assert_eq!(f[0], r.printed.condition);
+        assert_eq!(f[1].parse::<f64>().unwrap(), r.printed.flexion_deg);
+        let num = |k: usize| f[k].parse::<f64>().unwrap();
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-3 * b.abs();
+        assert!(close(num(2), r.min_eigenvalue_before), "{l}");
+        assert_eq!(
+            f[3],
+            if r.min_eigenvalue_before > 0.0 {
+                "yes"
+            } else {
+                "no"
+            }
+        );
+        assert!(close(num(4), r.distance_to_psd), "{l}");
+        assert!(close(num(5), r.floor), "{l}");
+        assert!(close(num(6), r.distance), "{l}");
+    }
+    assert!(text.contains("mm/N"));
+    // A user file: an AA-IE block [[1, 2], [2, 1]] x 1e-5 rad/(N mm) has the
+    // eigenvalue -1e-5 rad/(N mm), i.e. -1e-5 x 80^2 = -6.4e-2 mm/N scaled.
+    let bad = r#"{"name": "neg", "matrices": [{"flexion_deg": 0, "condition": "intact", "compliance": [[0.1,0,0,0,0,0],[0,0.1,0,0,0,0],[0,0,0.1,0,0,0],[0,0,0,1e-5,2e-5,0],[0,0,0,2e-5,1e-5,0],[0,0,0,0,0,1e-5]]}]}"#;
+    let p = write("neg.json", bad);
+    let o = laxity(&[
+        "simulate",
+        "--repair-report",
+        "--specimen",
+        &p.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let line = text.lines().find(|l| l.starts_with("intact")).unwrap();
+    let f: Vec<&str> = line.split_whitespace().collect();
+    assert_eq!(f[3], "no");
+    assert!(
+        (f[2].parse::<f64>().unwrap() + 6.4e-2).abs() < 1e-5,
+        "{line}"
+    );
+    assert!(
+        (f[4].parse::<f64>().unwrap() - 6.4e-2).abs() < 1e-5,
+        "{line}"
+    );
+    assert!(f[6].parse::<f64>().unwrap() >= 6.4e-2, "{line}");
+    assert!(text.contains("1 of 1 printed matrices are not positive definite"));
+}
+
+#[test]
+fn member_option_writes_a_different_reproducible_knee() {
+    let mut files = Vec::new();
+    for (k, extra) in [&["--member", "2"][..], &["--member", "2"], &[]]
+        .iter()
+        .enumerate()
+    {
+        let p = tmp(&format!("member{k}.csv"));
+        let ps = p.display().to_string();
+        let mut args = vec![
+            "simulate",
+            "--flexion",
+            "30",
+            "--protocol",
+            "lachman",
+            "--seed",
+            "4",
+            "--variation-sd",
+            "0.3",
+            "--csv",
+            "--out",
+            &ps,
+        ];
+        args.extend_from_slice(extra);
+        let o = laxity(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        if k == 0 {
+            assert!(String::from_utf8_lossy(&o.stderr).contains("thesis#2"));
+        }
+        files.push(std::fs::read(&p).unwrap());
+    }
+    assert_eq!(files[0], files[1]);
+    assert_ne!(files[0], files[2]);
+    for (args, needle) in [
+        (vec!["--member", "0"], "--member: `0`"),
+        (vec!["--variation-sd", "2"], "--variation-sd: `2`"),
+    ] {
+        let p = tmp("never-member.csv");
+        let ps = p.display().to_string();
+        let mut a = vec!["simulate", "--out", &ps];
+        a.extend(args);
+        let o = laxity(&a);
+        assert!(!o.status.success());
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+        assert!(e.contains(needle), "{e}");
+        assert!(!p.exists());
+    }
 }
 
 #[test]

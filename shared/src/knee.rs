@@ -17,8 +17,8 @@
 //! * **linear region**: slope `≈ 1`, i.e. the compliance *is* `C`;
 //! * **stiffening toward the limits**: `L tanh(·/L)` makes the displacement
 //!   saturate at `±L` (the load grows without bound as `|X − X0| → L`); the
-//!   incremental stiffness is `cosh²(v/L)` times the linear one, 20 % higher at
-//!   `|x| ≈ 0.42 L`.
+//!   incremental stiffness is `cosh²(v/L) = 1 / (1 − (x/L)²)` times the linear
+//!   one (outside the toe), 20 % higher at `|x| = L/√6 ≈ 0.41 L`.
 //!
 //! Every `φᵢ` is odd, smooth and strictly increasing, so `ψ` is a bijection
 //! between `ℝ⁶` and the open box `(−L, L)⁶` and the model can be driven both
@@ -39,8 +39,13 @@
 //! increasing in `uᵢ` for any previous state, so position control remains well
 //! defined.
 //!
-//! [`LoadProfile`] is a scripted examiner: piecewise-linear loads over time
-//! ([`EXAMINER_SCRIPT`] is the default one the emulated board plays).
+//! [`LoadProfile`] is a scripted examiner: piecewise-linear loads over time.
+//! The emulated board (`boards/mps2-an386`, through `laxity_firmware::chips::rig`)
+//! plays its own short script (`rig::SCRIPT`, 4.8 s) through it on a linear
+//! [`Knee`] built from the printed 30° intact matrix; the host simulator
+//! (`laxity_host::simulate`) drives the same [`Knee`] under position, force
+//! and mixed control. [`EXAMINER_SCRIPT`] is a longer demonstration script
+//! (24 s) that no code plays at present.
 
 // Index loops read like the formulas in small dense linear algebra.
 #![allow(clippy::needless_range_loop)]
@@ -314,9 +319,10 @@ impl Response {
 
     /// The documented default non-linear knee. Limits are 1.5 times the
     /// thesis's ultimate poses (±10 mm AP and ML, ±5 mm PD, 10° AA, IE; 10° is
-    /// also used for FE), so the incremental stiffness is 20 % above linear
-    /// at 0.42 L (6.2 mm AP/ML, 3.1 mm PD, 6.2° rotations) and an ultimate-pose
-    /// reversal happens at 2.2 times the linear stiffness. Toe: width 0.2 mm
+    /// also used for FE), so the incremental stiffness `1 / (1 − (x/L)²)` times
+    /// linear (toe faded) is 20 % above linear at `x = L/√6 ≈ 0.41 L` (6.1 mm
+    /// AP/ML, 3.1 mm PD, 6.1° rotations) and an ultimate-pose reversal
+    /// (`x = 2L/3`) happens at 1.8 times the linear stiffness. Toe: width 0.2 mm
     /// (0.05 mm PD) or 0.2°, slack half the width (slope 1.5 at neutral), so it
     /// has faded before the ultimate-slope monitor starts (2 s into a test).
     pub fn default_nonlinear() -> Response {
@@ -724,6 +730,39 @@ mod tests {
             // Toe slope 1.5 at neutral; stiffening beyond 0.42 L.
             assert!((ax.slope(0.0) - 1.5).abs() < 1e-12);
             assert!(ax.inverse(ax.limit).is_none());
+        }
+    }
+
+    #[test]
+    fn default_response_has_its_documented_regions() {
+        let r = Response::default_nonlinear();
+        let thesis_pose = [
+            10.0,
+            5.0,
+            10.0,
+            deg_to_rad(10.0),
+            deg_to_rad(10.0),
+            deg_to_rad(10.0),
+        ];
+        for (ax, pose) in r.axes.iter().zip(thesis_pose) {
+            // Toe: 1.5 times as compliant at neutral.
+            assert!((ax.slope(0.0) - 1.5).abs() < 1e-12);
+            // Linear region: beyond five toe widths and well inside the limit the
+            // slope is within 1 % of 1.
+            let u = 5.0 * ax.toe_width;
+            assert!(u < 0.1 * ax.limit);
+            assert!((ax.slope(u) - 1.0).abs() < 0.01, "{}", ax.slope(u));
+            // Stiffening: incremental stiffness (1 / slope) 1.2 at x = L/√6 and
+            // 1.8 at the thesis's ultimate pose 2L/3 (limit = 1.5 × pose).
+            assert!((ax.limit - 1.5 * pose).abs() < 1e-12 * ax.limit);
+            for (x, k) in [(ax.limit / 6f64.sqrt(), 1.2), (pose, 1.8)] {
+                let u = ax.inverse(x).unwrap();
+                assert!(
+                    (1.0 / ax.slope(u) - k).abs() < 1e-6,
+                    "{} vs {k}",
+                    1.0 / ax.slope(u)
+                );
+            }
         }
     }
 

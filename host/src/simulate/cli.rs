@@ -2,12 +2,15 @@
 
 use super::{output, run_detailed, Protocols, SimConfig};
 use crate::error::{Error, Result};
-use crate::specimen::{repair_report, repaired_published, SensorModel, Specimen, THESIS_SPECIMEN};
+use crate::specimen::{
+    repair_report, repaired_published, repairs_of, SensorModel, Specimen, THESIS_SPECIMEN,
+};
 use laxity_shared::units::DEFAULT_CHARACTERISTIC_LENGTH_MM;
 use std::path::PathBuf;
 
 const USAGE: &str = "usage: laxity simulate [--specimen NAME|FILE] [--condition C] [--flexion 0,15,30,60,90] [--protocol position|fe|lachman|pivot|all[,...]] [--seed N] --out FILE [--csv]
        laxity simulate --list-specimens
+       laxity simulate --repair-report [--specimen NAME|FILE]
 
 Simulate the thesis protocols on a virtual knee and write a session marked `simulated`
 (or, with --csv, the plain CSV of its tests).
@@ -25,9 +28,16 @@ Simulate the thesis protocols on a virtual knee and write a session marked `simu
   --hysteresis           add the default hysteresis loops
   --ideal-sensors        no load-cell noise or quantisation, no encoder quantisation
   --pivot-varying-ratio  pivot shift in four lobes with changing A-A/I-E moment ratio
+  --member K             population member K (1, 2, ...) instead of the nominal specimen: its matrices
+                         are C' = C^1/2 exp(S) C^1/2 (scaled coordinates) at every tabulated angle, one
+                         random symmetric S per member drawn from --seed and K only (same knee in every
+                         condition)
+  --variation-sd S       standard deviation of the entries of S (default 0.1; log scale, dimensionless)
   --out FILE             output file (never overwritten)
   --csv                  write the plain CSV instead of a session
-  --list-specimens       list the built-in specimens and the SPD repair of the printed matrices";
+  --list-specimens       list the built-in specimens and the SPD repair of the printed matrices
+  --repair-report        print the SPD repair of every matrix of --specimen (condition, flexion, smallest
+                         eigenvalue, distance to the PSD cone, floor, distance moved; scaled, mm/N)";
 
 fn parse_flexion(s: &str) -> Result<Vec<f64>> {
     let mut v = Vec::new();
@@ -97,6 +107,7 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
     };
     let mut out: Option<PathBuf> = None;
     let mut csv = false;
+    let mut repair_only = false;
     while let Some(a) = args.next()? {
         match a {
             Long("specimen") => cfg.specimen = args.value()?.string()?,
@@ -131,6 +142,27 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
             Long("pivot-varying-ratio") => cfg.pivot_varying_ratio = true,
             Long("out") | Short('o') => out = Some(args.value()?.into()),
             Long("csv") => csv = true,
+            Long("member") => {
+                let v = args.value()?.string()?;
+                let k: usize = v.parse().ok().filter(|k| *k >= 1).ok_or_else(|| {
+                    Error::new(format!(
+                        "--member: `{v}` is not a member number (1, 2, ...)"
+                    ))
+                })?;
+                cfg.member = Some(k);
+            }
+            Long("variation-sd") => {
+                let v = args.value()?.string()?;
+                let sd: f64 = v
+                    .parse()
+                    .ok()
+                    .filter(|s: &f64| (0.0..=1.0).contains(s))
+                    .ok_or_else(|| {
+                        Error::new(format!("--variation-sd: `{v}` is not a number in 0..1"))
+                    })?;
+                cfg.variation_sd = sd;
+            }
+            Long("repair-report") => repair_only = true,
             Long("list-specimens") => {
                 print!("{}", list_specimens()?);
                 return Ok(());
@@ -141,6 +173,10 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
             }
             _ => return Err(a.unexpected().into()),
         }
+    }
+    if repair_only {
+        print!("{}", repair_report(&repairs_of(&cfg.specimen)?));
+        return Ok(());
     }
     let out = out.ok_or_else(|| {
         Error::new("simulate: --out FILE is required (see `laxity simulate --help`)")
