@@ -84,6 +84,9 @@ pub struct SimConfig {
     pub member: Option<usize>,
     /// Standard deviation of the population perturbation (dimensionless, log scale).
     pub variation_sd: f64,
+    /// Relative eigenvalue floor of the SPD repair of the specimen's matrices
+    /// ([`crate::specimen::REPAIR_FLOOR_REL`] by default).
+    pub repair_floor_rel: f64,
     /// Neutral-pose segment before each test, outside the test (s).
     pub neutral_hold_s: f64,
     /// Hold at neutral at the start of each test, inside the test (s).
@@ -106,6 +109,7 @@ impl Default for SimConfig {
             population: 1,
             member: None,
             variation_sd: 0.1,
+            repair_floor_rel: crate::specimen::REPAIR_FLOOR_REL,
             neutral_hold_s: 1.0,
             pre_hold_s: 0.5,
         }
@@ -160,6 +164,7 @@ impl SimConfig {
                 None => format!("population={}", self.population),
             },
             format!("variation_sd={}", self.variation_sd),
+            format!("repair_floor_rel={}", self.repair_floor_rel),
             format!("neutral_hold_s={}", self.neutral_hold_s),
             format!("pre_hold_s={}", self.pre_hold_s),
         ]
@@ -265,7 +270,10 @@ pub fn run_detailed(cfg: &SimConfig) -> Result<Vec<SimulatedDataset>> {
     };
     let mut members: Vec<Vec<(usize, Specimen)>> = Vec::new(); // [condition][member]
     for cond in &cfg.conditions {
-        let nominal = Specimen::load(&cfg.specimen, cond)?;
+        let mut nominal = Specimen::load(&cfg.specimen, cond)?;
+        if cfg.repair_floor_rel != crate::specimen::REPAIR_FLOOR_REL {
+            nominal = nominal.with_repair_floor(cfg.repair_floor_rel)?;
+        }
         let mut row = Vec::with_capacity(numbers.len());
         for &k in &numbers {
             if k == 0 {

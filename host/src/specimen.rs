@@ -80,8 +80,11 @@ pub struct RepairedTable {
     /// the scaled eigenvalues. The least any repair must move it, whatever the
     /// floor (0 for a matrix positive definite as printed).
     pub distance_to_psd: f64,
+    /// Relative eigenvalue floor of the repair (of the largest eigenvalue;
+    /// [`REPAIR_FLOOR_REL`] unless asked otherwise).
+    pub floor_rel: f64,
     /// Eigenvalue floor actually applied, scaled coordinates (mm/N):
-    /// [`REPAIR_FLOOR_REL`] times the largest scaled eigenvalue.
+    /// `floor_rel` times the largest scaled eigenvalue.
     pub floor: f64,
     /// Frobenius distance moved in scaled coordinates (mm/N) by the repair with
     /// the floor (eigenvalues below `floor` raised to it).
@@ -284,12 +287,25 @@ pub fn published_tables() -> Result<Vec<PrintedTable>> {
     .tables)
 }
 
-/// Repair one printed matrix (nearest SPD in scaled coordinates with `ell_mm`).
+/// Repair one printed matrix (nearest SPD in scaled coordinates with `ell_mm`,
+/// floor [`REPAIR_FLOOR_REL`]).
 pub fn repair(t: &PrintedTable, ell_mm: f64) -> Result<RepairedTable> {
+    repair_with_floor(t, ell_mm, REPAIR_FLOOR_REL)
+}
+
+/// [`repair`] with another relative eigenvalue floor `floor_rel` (in `(0, 0.1]`;
+/// a smaller floor keeps more matrices as printed but leaves stiffer
+/// directions, see [`REPAIR_FLOOR_REL`]).
+pub fn repair_with_floor(t: &PrintedTable, ell_mm: f64, floor_rel: f64) -> Result<RepairedTable> {
     let what = || format!("matrix at {} deg ({})", t.flexion_deg, t.condition);
+    if !(floor_rel > 0.0 && floor_rel <= 0.1) {
+        return Err(Error::new(format!(
+            "repair floor {floor_rel} is not in (0, 0.1] (relative to the largest eigenvalue)"
+        )));
+    }
     let printed = spd::from_array(&t.compliance);
-    let r = spd::nearest_spd_compliance(&printed, ell_mm, REPAIR_FLOOR_REL)
-        .map_err(|e| e.context(what()))?;
+    let r =
+        spd::nearest_spd_compliance(&printed, ell_mm, floor_rel).map_err(|e| e.context(what()))?;
     // Floor 0: clip the negative eigenvalues only (Higham's nearest PSD matrix).
     let psd = spd::nearest_spd_compliance(&printed, ell_mm, 0.0).map_err(|e| e.context(what()))?;
     let largest =
@@ -305,7 +321,8 @@ pub fn repair(t: &PrintedTable, ell_mm: f64) -> Result<RepairedTable> {
         repaired,
         min_eigenvalue_before: r.min_eigenvalue_before,
         distance_to_psd: psd.distance,
-        floor: REPAIR_FLOOR_REL * largest,
+        floor_rel,
+        floor: floor_rel * largest,
         distance: r.distance,
         relative_distance: r.relative_distance,
         ell_mm,
@@ -330,10 +347,11 @@ pub fn repair_report(rows: &[RepairedTable]) -> String {
     let ell = rows
         .first()
         .map_or(DEFAULT_CHARACTERISTIC_LENGTH_MM, |r| r.ell_mm);
+    let floor_rel = rows.first().map_or(REPAIR_FLOOR_REL, |r| r.floor_rel);
     let mut s = format!(
         "SPD repair of the printed compliance matrices in scaled coordinates G C G, G = diag(1,1,1,l,l,l), l = {ell} mm\n\
          (translations mm/N, couplings 1/N x l, rotations rad/(N mm) x l^2: every entry and eigenvalue in mm/N);\n\
-         repair: eigenvalues below floor = {REPAIR_FLOOR_REL:e} x largest raised to the floor (Higham); distances are Frobenius norms in mm/N.\n\
+         repair: eigenvalues below floor = {floor_rel:e} x largest raised to the floor (Higham); distances are Frobenius norms in mm/N.\n\
          to_psd = distance to the nearest positive semi-definite matrix (the least any repair must move it); moved = distance actually moved.\n\
          {:<14} {:>8} {:>19} {:>6} {:>16} {:>14} {:>14} {:>10}\n",
         "condition",
@@ -375,11 +393,14 @@ pub fn repair_report(rows: &[RepairedTable]) -> String {
 }
 
 /// The repairs of every matrix of `NAME|FILE` (all conditions, file order):
-/// the built-in `thesis` tables or a user file.
-pub fn repairs_of(spec: &str) -> Result<Vec<RepairedTable>> {
+/// the built-in `thesis` tables or a user file, with the relative floor `floor_rel`.
+pub fn repairs_of(spec: &str, floor_rel: f64) -> Result<Vec<RepairedTable>> {
     let ell = DEFAULT_CHARACTERISTIC_LENGTH_MM;
     if spec == THESIS_SPECIMEN {
-        return repaired_published(ell);
+        return published_tables()?
+            .iter()
+            .map(|t| repair_with_floor(t, ell, floor_rel))
+            .collect();
     }
     let p = Path::new(spec);
     if !p.exists() {
@@ -393,7 +414,7 @@ pub fn repairs_of(spec: &str) -> Result<Vec<RepairedTable>> {
     parse_tables(text, &origin)?
         .tables
         .iter()
-        .map(|t| repair(t, ell).map_err(|e| e.context(&origin)))
+        .map(|t| repair_with_floor(t, ell, floor_rel).map_err(|e| e.context(&origin)))
         .collect()
 }
 
@@ -521,6 +542,24 @@ impl Specimen {
             source,
             repairs,
         })
+    }
+
+    /// The same specimen with its input matrices repaired again with the
+    /// relative eigenvalue floor `floor_rel` instead of [`REPAIR_FLOOR_REL`]
+    /// (e.g. a tiny floor keeps the matrices that are positive definite as
+    /// printed bit for bit, as the emulated board uses the 30° intact one).
+    pub fn with_repair_floor(mut self, floor_rel: f64) -> Result<Specimen> {
+        self.repairs = self
+            .repairs
+            .iter()
+            .map(|r| repair_with_floor(&r.printed, self.ell_mm, floor_rel))
+            .collect::<Result<_>>()?;
+        self.knots = self
+            .repairs
+            .iter()
+            .map(|r| (r.printed.flexion_deg, r.repaired))
+            .collect();
+        Ok(self)
     }
 
     /// Tabulated flexion range (deg).

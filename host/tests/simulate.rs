@@ -915,6 +915,20 @@ fn the_simulator_runs_the_shared_knee_core_of_the_emulated_board() {
             assert_eq!(&board.displacement_under(f), x, "{}", t.kind);
         }
     }
+    // With a tiny repair floor the simulator's 30° intact knee *is* the board's
+    // (printed, positive definite as printed): same matrix, same samples.
+    let sim = &run_detailed(&SimConfig {
+        repair_floor_rel: 1e-9,
+        ..cfg
+    })
+    .unwrap()[0];
+    assert_eq!(sim.truth[0].1, printed);
+    for t in &sim.dataset.tests {
+        let mut board = laxity_shared::knee::Knee::new(printed, x0, [0.0; DOF]).unwrap();
+        for (f, x) in t.load.iter().zip(&t.displacement) {
+            assert_eq!(&board.displacement_under(f), x, "{}", t.kind);
+        }
+    }
 }
 
 #[test]
@@ -1166,6 +1180,35 @@ fn repair_report_command_prints_every_matrix_with_its_numbers() {
     );
     assert!(f[6].parse::<f64>().unwrap() >= 6.4e-2, "{line}");
     assert!(text.contains("1 of 1 printed matrices are not positive definite"));
+    // A tiny floor moves only the matrices that are not positive definite.
+    let o = laxity(&["simulate", "--repair-report", "--repair-floor", "1e-9"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("floor = 1e-9 x largest"), "{text}");
+    let mut moved_pd = 0;
+    let mut moved = 0;
+    for l in text
+        .lines()
+        .filter(|l| l.starts_with("intact") || l.starts_with("acl_deficient"))
+    {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        if f[6].parse::<f64>().unwrap() > 0.0 {
+            moved += 1;
+            if f[3] == "yes" {
+                moved_pd += 1;
+            }
+        }
+    }
+    assert_eq!((moved, moved_pd), (7, 0), "{text}");
+    for bad in ["0", "-1e-3", "0.5", "x"] {
+        let o = laxity(&["simulate", "--repair-report", "--repair-floor", bad]);
+        assert!(!o.status.success());
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            e.contains("--repair-floor") && e.trim_end().lines().count() == 1,
+            "{e}"
+        );
+    }
 }
 
 #[test]

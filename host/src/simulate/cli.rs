@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 const USAGE: &str = "usage: laxity simulate [--specimen NAME|FILE] [--condition C] [--flexion 0,15,30,60,90] [--protocol position|fe|lachman|pivot|all[,...]] [--seed N] --out FILE [--csv]
        laxity simulate --list-specimens
-       laxity simulate --repair-report [--specimen NAME|FILE]
+       laxity simulate --repair-report [--specimen NAME|FILE] [--repair-floor REL]
 
 Simulate the thesis protocols on a virtual knee and write a session marked `simulated`
 (or, with --csv, the plain CSV of its tests).
@@ -33,6 +33,9 @@ Simulate the thesis protocols on a virtual knee and write a session marked `simu
                          random symmetric S per member drawn from --seed and K only (same knee in every
                          condition)
   --variation-sd S       standard deviation of the entries of S (default 0.1; log scale, dimensionless)
+  --repair-floor REL     eigenvalue floor of the SPD repair, relative to the largest scaled eigenvalue
+                         (default 1e-4; in (0, 0.1]); e.g. 1e-9 keeps every matrix that is positive
+                         definite as printed unchanged (the emulated board's 30 deg intact knee)
   --out FILE             output file (never overwritten)
   --csv                  write the plain CSV instead of a session
   --list-specimens       list the built-in specimens and the SPD repair of the printed matrices
@@ -163,6 +166,17 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
                 cfg.variation_sd = sd;
             }
             Long("repair-report") => repair_only = true,
+            Long("repair-floor") => {
+                let v = args.value()?.string()?;
+                let f: f64 = v
+                    .parse()
+                    .ok()
+                    .filter(|f: &f64| *f > 0.0 && *f <= 0.1)
+                    .ok_or_else(|| {
+                        Error::new(format!("--repair-floor: `{v}` is not a number in (0, 0.1]"))
+                    })?;
+                cfg.repair_floor_rel = f;
+            }
             Long("list-specimens") => {
                 print!("{}", list_specimens()?);
                 return Ok(());
@@ -175,7 +189,10 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
         }
     }
     if repair_only {
-        print!("{}", repair_report(&repairs_of(&cfg.specimen)?));
+        print!(
+            "{}",
+            repair_report(&repairs_of(&cfg.specimen, cfg.repair_floor_rel)?)
+        );
         return Ok(());
     }
     let out = out.ok_or_else(|| {
@@ -188,7 +205,7 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
         ));
     }
     // Load the specimen early for a clear error before any work.
-    Specimen::load(&cfg.specimen, &cfg.conditions[0])?;
+    Specimen::load(&cfg.specimen, &cfg.conditions[0])?.with_repair_floor(cfg.repair_floor_rel)?;
     let sims = run_detailed(&cfg)?;
     let sim = sims
         .first()
