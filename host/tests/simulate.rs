@@ -932,6 +932,60 @@ fn the_simulator_runs_the_shared_knee_core_of_the_emulated_board() {
 }
 
 #[test]
+fn population_perturbations_follow_the_documented_law() {
+    // S symmetric with N(0, sd²) diagonal and N(0, sd²/2) off-diagonal entries:
+    // E‖S‖²_F = 21 sd², E S_ii² = sd², E S_ij² = sd²/2. With 1000 members the
+    // means are within about 1 % (‖S‖² has sd 6.5 sd²); the tolerances are ~10 σ.
+    let base = Specimen::thesis("intact").unwrap();
+    let sd = 0.1;
+    let n = 1000;
+    let (mut norm2, mut diag2, mut off2) = (0.0, 0.0, 0.0);
+    for k in 1..=n {
+        let mut r = laxity_host::specimen::Rng::new(1000 + k as u64);
+        let m = base.perturbed(&mut r, sd, k).unwrap();
+        let s = recovered_perturbation(&base.knots[3].1, &m.knots[3].1);
+        norm2 += s.norm_squared();
+        diag2 += (0..DOF).map(|i| s[(i, i)].powi(2)).sum::<f64>() / 6.0;
+        off2 += (0..DOF)
+            .flat_map(|i| ((i + 1)..DOF).map(move |j| (i, j)))
+            .map(|(i, j)| s[(i, j)].powi(2))
+            .sum::<f64>()
+            / 15.0;
+    }
+    let (norm2, diag2, off2) = (norm2 / n as f64, diag2 / n as f64, off2 / n as f64);
+    let v = sd * sd;
+    assert!(
+        (norm2 / (21.0 * v) - 1.0).abs() < 0.1,
+        "E|S|^2 = {norm2}, expected {}",
+        21.0 * v
+    );
+    assert!((diag2 / v - 1.0).abs() < 0.1, "E S_ii^2 = {diag2}");
+    assert!((off2 / (0.5 * v) - 1.0).abs() < 0.1, "E S_ij^2 = {off2}");
+}
+
+#[test]
+fn same_seed_same_simulation_for_every_protocol() {
+    let cfg = SimConfig {
+        flexion_deg: vec![30.0],
+        protocols: Protocols {
+            position: true,
+            fe: true,
+            lachman: true,
+            pivot: true,
+        },
+        hysteresis: true,
+        sample_rate_hz: 25.0,
+        seed: 9,
+        ..SimConfig::default()
+    };
+    let a = run_detailed(&cfg).unwrap();
+    let b = run_detailed(&cfg).unwrap();
+    assert_eq!(a, b);
+    let c = run_detailed(&SimConfig { seed: 10, ..cfg }).unwrap();
+    assert_ne!(a[0].dataset.tests, c[0].dataset.tests);
+}
+
+#[test]
 fn populations_are_spd_distinct_and_deterministic() {
     let base = Specimen::thesis("intact").unwrap();
     let mut r1 = laxity_host::specimen::Rng::new(7);
