@@ -306,7 +306,7 @@ pub struct Prior {
 impl PopulationModel {
     /// Parse a population file.
     pub fn from_json(text: &str, origin: &Path) -> Result<Self> {
-        let m: PopulationModel = serde_json::from_str(text)
+        let mut m: PopulationModel = serde_json::from_str(text)
             .map_err(|e| Error::line(origin, e.line(), format!("not a population file: {e}")))?;
         if m.kind != POPULATION_KIND {
             return Err(Error::file(
@@ -314,7 +314,19 @@ impl PopulationModel {
                 format!("field `kind` is `{}`, expected `{POPULATION_KIND}`", m.kind),
             ));
         }
+        if !(m.characteristic_length_mm.is_finite() && m.characteristic_length_mm > 0.0) {
+            return Err(Error::file(
+                origin,
+                "field `characteristic_length_mm` must be a length > 0 (mm)",
+            ));
+        }
         for (k, e) in m.entries.iter().enumerate() {
+            if !e.flexion_deg.is_finite() {
+                return Err(Error::file(
+                    origin,
+                    format!("field `entries[{k}].flexion_deg` is not a finite number"),
+                ));
+            }
             check_matrix(&e.compliance, origin, &format!("entries[{k}].compliance"))?;
             if !is_spd(&from_array(&e.compliance)) {
                 return Err(Error::file(
@@ -323,6 +335,31 @@ impl PopulationModel {
                 ));
             }
         }
+        // A hand-edited file may list its groups in any order; the prior's
+        // neighbour search needs them sorted, and a (condition, flexion) pair
+        // given twice would make the prior ambiguous.
+        for (k, e) in m.entries.iter().enumerate() {
+            if let Some(j) = m.entries[..k].iter().position(|o| {
+                normalise_condition(&o.condition) == normalise_condition(&e.condition)
+                    && o.flexion_deg == e.flexion_deg
+            }) {
+                return Err(Error::file(
+                    origin,
+                    format!(
+                        "entries[{j}] and entries[{k}] are both `{}` at {} deg",
+                        e.condition, e.flexion_deg
+                    ),
+                ));
+            }
+        }
+        for e in m.entries.iter_mut() {
+            e.condition = normalise_condition(&e.condition);
+        }
+        m.entries.sort_by(|a, b| {
+            a.condition
+                .cmp(&b.condition)
+                .then(a.flexion_deg.total_cmp(&b.flexion_deg))
+        });
         Ok(m)
     }
 
@@ -672,5 +709,102 @@ mod tests {
         assert!((c[(4, 4)] - 21.2e-5).abs() < 1e-6);
         let c = m.prior("acl_deficient", 0.0).unwrap().compliance;
         assert!((c[(0, 0)] - 29173.0e-5).abs() < 0.5e-5);
+    }
+
+    #[test]
+    fn shipped_model_is_the_eigenvalue_clipped_printed_tables() {
+        // Every one of the 14 printed matrices (host/data copy, rebuilt here from
+        // the raw upper triangles, independent of `read_thesis_tables`):
+        // * printed already with every scaled eigenvalue above the floor
+        //   f = REPAIR_FLOOR_REL·λmax ⇒ shipped unchanged (to rounding of the scaling);
+        // * otherwise the repair is the eigenvalue clipping, so the scaled
+        //   Frobenius distance moved equals the eigenvalue deficit
+        //   sqrt(Σ (f − λᵢ)₊²) of the printed matrix, and no scaled entry moves by
+        //   more than that distance.
+        use crate::spd::{scale_compliance, sym_eigen};
+        let m = PopulationModel::shipped().unwrap();
+        let t: serde_json::Value =
+            serde_json::from_str(include_str!("../data/thesis_compliance_tables.json")).unwrap();
+        let scale = t["scale"].as_f64().unwrap();
+        let ell = m.characteristic_length_mm;
+        let (mut unchanged, mut repaired) = (0, 0);
+        for tm in t["matrices"].as_array().unwrap() {
+            let mut c = M6::zeros();
+            for (i, row) in tm["upper_triangle"].as_array().unwrap().iter().enumerate() {
+                for (jj, v) in row.as_array().unwrap().iter().enumerate() {
+                    c[(i, i + jj)] = v.as_f64().unwrap() * scale;
+                    c[(i + jj, i)] = c[(i, i + jj)];
+                }
+            }
+            let cond = tm["condition"].as_str().unwrap();
+            let f = tm["flexion_deg"].as_f64().unwrap();
+            let p = m.prior(cond, f).unwrap();
+            assert_eq!(p.how, format!("tabulated at {f} deg"));
+            let (cs, ps) = (
+                scale_compliance(&c, ell),
+                scale_compliance(&p.compliance, ell),
+            );
+            let vals = sym_eigen(&cs).0;
+            let floor = REPAIR_FLOOR_REL * vals[5];
+            let deficit = vals
+                .iter()
+                .map(|l| (floor - l).max(0.0).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let moved = (ps - cs).norm();
+            if deficit == 0.0 {
+                assert!(moved <= 1e-14 * cs.norm(), "{cond} {f}: moved {moved}");
+                unchanged += 1;
+            } else {
+                assert!(
+                    (moved - deficit).abs() <= 1e-6 * deficit + 1e-14 * cs.norm(),
+                    "{cond} {f}: moved {moved} vs deficit {deficit}"
+                );
+                assert!((ps - cs).amax() <= moved * (1.0 + 1e-12));
+                repaired += 1;
+            }
+        }
+        // The data README says 7 of the 14 are indefinite as printed; with the
+        // floor a few more are lifted, never fewer.
+        assert_eq!(unchanged + repaired, 14);
+        assert!(repaired >= 7, "{repaired} repaired");
+    }
+
+    #[test]
+    fn hand_edited_files_are_sorted_and_duplicates_refused() {
+        let a = diag([0.01, 0.02, 0.03, 1e-5, 2e-5, 3e-5]);
+        let b = diag([0.02, 0.02, 0.03, 2e-5, 2e-5, 3e-5]);
+        let model = build(
+            &[
+                (rec(a, 0.0, "intact"), "a".into()),
+                (rec(b, 60.0, "intact"), "b".into()),
+            ],
+            "test",
+            80.0,
+            Provenance::default(),
+        )
+        .unwrap();
+        let mut v = serde_json::to_value(&model).unwrap();
+        let es = v["entries"].as_array_mut().unwrap();
+        es.reverse();
+        es[0]["condition"] = "Intact".into();
+        let text = serde_json::to_string(&v).unwrap();
+        let m = PopulationModel::from_json(&text, Path::new("p.json")).unwrap();
+        assert_eq!(m.entries[0].flexion_deg, 0.0);
+        let p = m.prior("intact", 30.0).unwrap();
+        assert!(p.how.contains("between 0 and 60"), "{}", p.how);
+        let g = affine_geodesic(&a, &b, 0.5).unwrap();
+        assert!((p.compliance - g).norm() / g.norm() < 1e-9);
+        // The same group twice: refused, naming the file and both entries.
+        let es = v["entries"].as_array_mut().unwrap();
+        es[1]["flexion_deg"] = 60.0.into();
+        let e =
+            PopulationModel::from_json(&serde_json::to_string(&v).unwrap(), Path::new("p.json"))
+                .unwrap_err()
+                .to_string();
+        assert!(
+            e.contains("p.json") && e.contains("entries[0]") && e.contains("entries[1]"),
+            "{e}"
+        );
     }
 }

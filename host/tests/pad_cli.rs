@@ -259,12 +259,40 @@ fn bad_inputs_fail_with_one_line() {
 
 #[test]
 fn population_build_reproduces_the_shipped_model() {
-    // The shipped model is `population build` of the thesis tables; rebuild it
-    // from the same tables (the team's reference copy, when present here) and
-    // compare the matrices. Where the reference copy is absent, rebuild from the
-    // shipped model's own entries as matrix files and check the round trip.
+    // The shipped model is `population build data/thesis_compliance_tables.json`;
+    // rebuilding it from the same tables must give the same matrices.
     let dir = tmpdir("pop");
     let shipped = PopulationModel::shipped().unwrap();
+    let tables = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/thesis_compliance_tables.json");
+    let out = dir.join("pop.json");
+    let (ok, _, err) = laxity(&[
+        "population",
+        "build",
+        tables.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("dispersion is unknown") && err.contains("repaired"),
+        "{err}"
+    );
+    let rebuilt = PopulationModel::read(&out).unwrap();
+    assert_eq!(rebuilt.entries.len(), 14);
+    assert_eq!(rebuilt.description, shipped.description);
+    for (a, b) in rebuilt.entries.iter().zip(&shipped.entries) {
+        assert_eq!(
+            (a.condition.as_str(), a.flexion_deg),
+            (b.condition.as_str(), b.flexion_deg)
+        );
+        assert_eq!(a.compliance, b.compliance);
+        assert!(a.dispersion.is_none());
+    }
+    assert_eq!(
+        rebuilt.provenance.inputs[0].sha256,
+        shipped.provenance.inputs[0].sha256
+    );
+    // Matrix files in, too: the 14 entries as matrix files give the same means.
     let mut inputs = vec![];
     for (k, e) in shipped.entries.iter().enumerate() {
         let p = dir.join(format!("m{k}.json"));
@@ -281,26 +309,18 @@ fn population_build_reproduces_the_shipped_model() {
         .unwrap();
         inputs.push(p.display().to_string());
     }
-    let out = dir.join("pop.json");
+    let out2 = dir.join("pop2.json");
     let mut args = vec!["population", "build"];
     args.extend(inputs.iter().map(|s| s.as_str()));
-    args.extend(["--out", out.to_str().unwrap()]);
+    args.extend(["--out", out2.to_str().unwrap()]);
     let (ok, _, err) = laxity(&args);
     assert!(ok, "{err}");
-    assert!(err.contains("dispersion is unknown"), "{err}");
-    let rebuilt = PopulationModel::read(&out).unwrap();
-    assert_eq!(rebuilt.entries.len(), shipped.entries.len());
-    for (a, b) in rebuilt.entries.iter().zip(&shipped.entries) {
-        assert_eq!(
-            (a.condition.as_str(), a.flexion_deg),
-            (b.condition.as_str(), b.flexion_deg)
-        );
+    let again = PopulationModel::read(&out2).unwrap();
+    for (a, b) in again.entries.iter().zip(&shipped.entries) {
         for i in 0..6 {
             for j in 0..6 {
-                assert!(
-                    (a.compliance[i][j] - b.compliance[i][j]).abs()
-                        <= 1e-9 * b.compliance[i][i].abs().max(b.compliance[j][j].abs())
-                );
+                let tol = 1e-9 * b.compliance[i][i].abs().max(b.compliance[j][j].abs());
+                assert!((a.compliance[i][j] - b.compliance[i][j]).abs() <= tol);
             }
         }
     }
