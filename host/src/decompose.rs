@@ -924,6 +924,52 @@ mod tests {
     }
 
     #[test]
+    fn published_matrices_decompose_reconstruct_and_obey_the_trace_identity() {
+        // The 14 shipped (published, SPD-repaired) matrices: ill-conditioned real
+        // data rather than synthetic springs. Reconstruction, Σ cᵢhᵢ = tr(C12),
+        // full rank, and the reference-point shift to the femoral origin moved by
+        // r = (0, −40, 0) mm (pitches and values unchanged, axes moved by −r).
+        let m = crate::population::PopulationModel::shipped().unwrap();
+        let r = Vector3::new(0.0, -40.0, 0.0);
+        for e in &m.entries {
+            let c = crate::spd::from_array(&e.compliance);
+            let pad = decompose_compliance(&c, DEFAULT_GAP_THRESHOLD).unwrap();
+            assert_eq!((pad.screw_rank, pad.plain_rank), (3, 3));
+            let back = reconstruct(&pad);
+            // Compare in scaled coordinates, where all blocks weigh alike.
+            let s = |x: &M6| scale_compliance(x, 80.0);
+            assert!(
+                (s(&back) - s(&c)).norm() < 1e-9 * s(&c).norm(),
+                "{} {}",
+                e.condition,
+                e.flexion_deg
+            );
+            let sum: f64 = pad.screw.iter().map(|s| s.value * s.pitch.unwrap()).sum();
+            let tr = c[(0, 3)] + c[(1, 4)] + c[(2, 5)];
+            assert!((sum - tr).abs() < 1e-9 * c.norm(), "{sum} vs {tr}");
+            let t = shift(&r);
+            let b = align_to(
+                &pad,
+                &decompose_compliance(&(t * c * t.transpose()), DEFAULT_GAP_THRESHOLD).unwrap(),
+            );
+            for (x, y) in pad.screw.iter().zip(&b.screw) {
+                assert!((x.value - y.value).abs() < 1e-9 * x.value);
+                assert!(
+                    (x.pitch.unwrap() - y.pitch.unwrap()).abs()
+                        < 1e-6 * (1.0 + x.pitch.unwrap().abs())
+                );
+                let u = Vector3::from(x.direction);
+                let q = Vector3::from(x.position_mm.unwrap()) - r;
+                let expect = q - u * u.dot(&q);
+                assert!(
+                    (Vector3::from(y.position_mm.unwrap()) - expect).norm()
+                        < 1e-6 * (1.0 + expect.norm())
+                );
+            }
+        }
+    }
+
+    #[test]
     fn pairing_finds_the_permutation() {
         let a = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
         let b = [[0.0, 0.1, -0.99], [-0.98, 0.1, 0.0], [0.1, 0.99, 0.0]];
