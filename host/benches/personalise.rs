@@ -4,6 +4,7 @@
 //! (`-- --specimens N --sigma S --seed K` to change the defaults).
 
 use laxity_host::compare::{compare, Case, Pair};
+use laxity_host::decompose::{align_to, decompose_compliance, Pad, DEFAULT_GAP_THRESHOLD};
 use laxity_host::personalise::sim::{
     format_table, random_specimen, simulate, split_error, BenchConfig, Noise, Rng, TestSet,
 };
@@ -88,6 +89,70 @@ fn main() {
                 ua,
                 affine_distance(&prior, &acl).expect("d"),
                 affine_distance(&p.compliance, &acl).expect("d")
+            );
+        }
+    }
+    // PAD elements: how far the spring compliances are from the truth's (axes
+    // paired by direction), as a log ratio, before (prior) and after.
+    let npad = specimens.min(50);
+    println!(
+        "\nPAD spring compliances vs truth, mean |ln(estimate / truth)| over {npad} specimens (0.1 ≈ 10 %), prior → personalised:"
+    );
+    println!("| tests | estimator | screw springs (rotational) | translational springs |\n|---|---|---|---|");
+    let log_err = |est: &Pad, truth: &Pad| -> (f64, f64) {
+        let b = align_to(truth, est);
+        let m = |xs: Vec<(f64, f64)>| {
+            xs.iter().map(|(a, t)| (a / t).ln().abs()).sum::<f64>() / xs.len() as f64
+        };
+        (
+            m(b.screw
+                .iter()
+                .zip(&truth.screw)
+                .map(|(a, t)| (a.value, t.value))
+                .collect()),
+            m(b.plain
+                .iter()
+                .zip(&truth.plain)
+                .map(|(a, t)| (a.value, t.value))
+                .collect()),
+        )
+    };
+    let pad_of =
+        |c: &laxity_host::spd::M6| decompose_compliance(c, DEFAULT_GAP_THRESHOLD).expect("pad");
+    let prior_pad = pad_of(&prior);
+    for set in TestSet::ALL {
+        let mut acc = vec![[0.0f64; 4]; Estimator::ALL.len()];
+        let mut rng = Rng::new(seed + 5);
+        for _ in 0..npad {
+            let truth = random_specimen(&prior, sigma, &mut rng);
+            let tests = simulate(&truth, set, &Noise::default(), flexion, &mut rng);
+            let (c, _) = collect(&tests, 80.0).expect("collect");
+            let tp = pad_of(&truth);
+            let (sb, tb) = log_err(&prior_pad, &tp);
+            for (k, est) in Estimator::ALL.into_iter().enumerate() {
+                let opts = Options {
+                    estimator: est,
+                    ..cfg.options
+                };
+                let p = personalise(&prior, &c, None, &opts).expect("personalise");
+                let (sa, ta) = log_err(&pad_of(&p.compliance), &tp);
+                let a = &mut acc[k];
+                a[0] += sb;
+                a[1] += sa;
+                a[2] += tb;
+                a[3] += ta;
+            }
+        }
+        for (k, est) in Estimator::ALL.into_iter().enumerate() {
+            let a = acc[k].map(|v| v / npad as f64);
+            println!(
+                "| {} | {} | {:.3} → {:.3} | {:.3} → {:.3} |",
+                set.name(),
+                est.name(),
+                a[0],
+                a[1],
+                a[2],
+                a[3]
             );
         }
     }

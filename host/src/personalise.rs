@@ -35,7 +35,15 @@
 //! distance, but up to 9× worse for single specimens). The shrinkage stops at
 //! `t ≈ 1` with the thesis's load levels: clinical data are precise where they
 //! excite. Its price: the completed matrix can be much further from the truth in
-//! the affine-invariant metric (i.e. as a stiffness) than the Schur completion.
+//! the affine-invariant metric (i.e. as a stiffness) than the Schur completion,
+//! and so are the PAD translational springs (the benchmark's PAD table: mean
+//! |ln(estimate / truth)| of the translational spring compliances goes from 0.24
+//! for the prior to 1.7 with Lachman data, against 0.19 for the Schur
+//! completion). The shipped prior has one nearly singular direction (set by the
+//! rounding of the printed tables, mostly A-P translation with rotations held);
+//! keeping the prior's unexcited block while the coupling terms change moves it
+//! by a large factor. Use `--estimator schur_completion` when the PAD springs or
+//! the stiffness matter more than the guarantee on the unexcited terms.
 
 use crate::dataset::{Dataset, MatrixRecord, Provenance, Source, TestData, Units};
 use crate::decompose::{
