@@ -685,7 +685,10 @@ pub struct TermChange {
     pub personalised: f64,
     /// Unit of both.
     pub unit: String,
-    /// `identified` (data), `prior` (unchanged) or `derived` (changed without data: completion or PD step).
+    /// `identified` (data), `prior` (unchanged), `derived` (changed without data:
+    /// completion or PD step) or `combination` (changed, when the data excited a
+    /// load combination that is not an axis: the data determine only the
+    /// matrix's response to that combination, not this term).
     pub status: String,
 }
 
@@ -709,6 +712,9 @@ pub struct PadChange {
 /// Term-by-term changes (upper triangle).
 pub fn term_changes(p: &Personalised) -> Vec<TermChange> {
     let mut out = Vec::new();
+    // Excited directions that are not axes (e.g. a pivot shift at a fixed moment
+    // ratio): the data then move terms they do not determine one by one.
+    let combination = p.excitation.rank > p.excitation.excited_axes.len();
     for i in 0..6 {
         for j in i..6 {
             let (a, b) = (p.prior[(i, j)], p.compliance[(i, j)]);
@@ -716,6 +722,8 @@ pub fn term_changes(p: &Personalised) -> Vec<TermChange> {
                 "identified"
             } else if (a - b).abs() <= 1e-9 * a.abs().max(1e-12) {
                 "prior"
+            } else if combination {
+                "combination"
             } else {
                 "derived"
             };
@@ -1081,7 +1089,7 @@ fn format_report(
     }
     let _ = writeln!(
         s,
-        "status: identified = determined by the clinical data; prior = unchanged; derived = changed only through the completion or PD step (not measured)"
+        "status: identified = determined by the clinical data; prior = unchanged; derived = changed only through the completion or PD step (not measured); combination = changed because the data excited a load combination that does not single this term out (not measured individually)"
     );
     if !pads.is_empty() {
         let _ = writeln!(

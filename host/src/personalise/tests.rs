@@ -138,6 +138,51 @@ fn fixed_ratio_pivot_shift_identifies_only_a_combination() {
 }
 
 #[test]
+fn fixed_ratio_pivot_shift_determines_the_response_to_the_combination_only() {
+    // Truth ≠ prior, moments in phase (M_AA = M_IE), noiseless: the personalised
+    // matrix must reproduce the truth's response to the excited combination
+    // e = (e_AA + e_IE)/√2 (scaled coordinates), no term may claim to be
+    // identified, and the terms that moved are labelled `combination`.
+    let prior = prior30();
+    let truth = random_specimen(&prior, 0.3, &mut Rng::new(17));
+    let mut t = simulate(
+        &truth,
+        TestSet::PivotShift,
+        &quiet(),
+        30.0,
+        &mut Rng::new(3),
+    );
+    for f in t[0].load.iter_mut() {
+        f[4] = f[3];
+    }
+    for (f, d) in t[0].load.clone().iter().zip(t[0].displacement.iter_mut()) {
+        *d = (truth * Vector6::from(*f)).into();
+    }
+    let (c, _) = collect(&t, 80.0).unwrap();
+    let p = personalise(&prior, &c, None, &Options::default()).unwrap();
+    assert_eq!(p.excitation.rank, 1);
+    let e = Vector6::new(0.0, 0.0, 0.0, 1.0, 1.0, 0.0) / 2f64.sqrt();
+    let cs = crate::spd::scale_compliance(&p.compliance, 80.0);
+    let ts = crate::spd::scale_compliance(&truth, 80.0);
+    let ps = crate::spd::scale_compliance(&prior, 80.0);
+    let (after, before) = ((cs - ts) * e, (ps - ts) * e);
+    // Exact but for the weak ridge toward the prior (relative weight
+    // `ridge_rel` of the excitation, entering the normal equations twice).
+    assert!(
+        after.norm() < 10.0 * Options::default().ridge_rel * before.norm(),
+        "response to the combination: {} vs prior {}",
+        after.norm(),
+        before.norm()
+    );
+    let terms = term_changes(&p);
+    assert!(terms.iter().all(|t| t.status != "identified"));
+    assert!(terms.iter().any(|t| t.status == "combination"));
+    assert!(terms
+        .iter()
+        .all(|t| t.status == "combination" || t.status == "prior"));
+}
+
+#[test]
 fn refuses_data_without_clinical_tests_or_mixed_flexion() {
     let prior = prior30();
     let mut t = simulate(&prior, TestSet::Both, &quiet(), 30.0, &mut Rng::new(5));
