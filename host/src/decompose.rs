@@ -33,6 +33,10 @@ pub const DEFAULT_GAP_THRESHOLD: f64 = 0.05;
 /// principal value is treated as zero (rank deficiency).
 pub const RANK_TOLERANCE: f64 = 1e-10;
 
+/// Monte Carlo draws of `laxity decompose`'s uncertainty (fixed seed: the same
+/// file always gives the same numbers).
+pub const UNCERTAINTY_DRAWS: usize = 400;
+
 /// Screw values below this fraction of the largest are flagged in the text:
 /// `aᵢ = C12 uᵢ / cᵢ` divides by them, so noise in `C12` is amplified.
 pub const SMALL_VALUE_REL: f64 = 1e-3;
@@ -402,6 +406,181 @@ pub fn axis_angle_deg(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     dot3(a, b).abs().min(1.0).acos().to_degrees()
 }
 
+/// Spread of one spring's elements over the Monte Carlo draws (1 SD).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SpringSpread {
+    /// SD of the value (unit of the spring's value).
+    pub value_sd: f64,
+    /// RMS angle between the drawn and the nominal direction (deg).
+    pub direction_rms_deg: f64,
+    /// RMS distance of the drawn axis positions from the nominal one (mm);
+    /// `None` for springs without a position.
+    pub position_rms_mm: Option<f64>,
+    /// SD of the pitch (unit of the pitch); `None` without a pitch.
+    pub pitch_sd: Option<f64>,
+}
+
+/// Uncertainty of a decomposition propagated from the standard errors of the
+/// matrix terms by Monte Carlo: each draw perturbs every upper-triangle term by
+/// an independent normal deviate of its standard error (covariances between
+/// terms are not in the matrix file, so they are ignored), keeps the draw if it
+/// is still positive semi-definite, decomposes it and pairs its axes with the
+/// nominal ones.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PadUncertainty {
+    /// Draws attempted.
+    pub draws: usize,
+    /// Draws kept (positive semi-definite).
+    pub kept: usize,
+    /// Per screw spring, in the order of the nominal decomposition.
+    pub screw: Vec<SpringSpread>,
+    /// Per plain spring, in the order of the nominal decomposition.
+    pub plain: Vec<SpringSpread>,
+}
+
+/// Monte Carlo uncertainty of `pad` (the decomposition of `m`, same form) from
+/// the term standard errors `se` (internal units; `None` = exact). `None` if no
+/// term has a standard error or fewer than two draws stay semi-definite.
+pub fn uncertainty(
+    m: &M6,
+    pad: &Pad,
+    se: &[[Option<f64>; 6]; 6],
+    draws: usize,
+    seed: u64,
+) -> Option<PadUncertainty> {
+    if !se.iter().flatten().any(|v| v.is_some_and(|x| x > 0.0)) {
+        return None;
+    }
+    let mut rng = crate::personalise::sim::Rng::new(seed);
+    let mut samples: Vec<Pad> = Vec::new();
+    for _ in 0..draws {
+        let mut d = *m;
+        for i in 0..6 {
+            for j in i..6 {
+                if let Some(s) = se[i][j].filter(|s| s.is_finite() && *s > 0.0) {
+                    let v = rng.normal() * s;
+                    d[(i, j)] += v;
+                    if i != j {
+                        d[(j, i)] += v;
+                    }
+                }
+            }
+        }
+        let r = match pad.form {
+            Form::Compliance => decompose_compliance(&d, pad.gap_threshold),
+            Form::Stiffness => decompose_stiffness(&d, pad.gap_threshold),
+        };
+        if let Ok(q) = r {
+            samples.push(align_to(pad, &q));
+        }
+    }
+    if samples.len() < 2 {
+        return None;
+    }
+    let n = samples.len() as f64;
+    let spread =
+        |nominal: &[f64; 3],
+         value: f64,
+         pos: Option<[f64; 3]>,
+         pitch: Option<f64>,
+         get: &dyn Fn(&Pad) -> (f64, [f64; 3], Option<[f64; 3]>, Option<f64>)| {
+            let (mut sv, mut sa, mut sp, mut sh, mut np) = (0.0, 0.0, 0.0, 0.0, 0usize);
+            for q in &samples {
+                let (v, dir, p, h) = get(q);
+                sv += (v - value).powi(2);
+                sa += axis_angle_deg(nominal, &dir).powi(2);
+                if let (Some(p0), Some(p1), Some(h0), Some(h1)) = (pos, p, pitch, h) {
+                    sp += (Vector3::from(p1) - Vector3::from(p0)).norm_squared();
+                    sh += (h1 - h0).powi(2);
+                    np += 1;
+                }
+            }
+            SpringSpread {
+                value_sd: (sv / n).sqrt(),
+                direction_rms_deg: (sa / n).sqrt(),
+                position_rms_mm: (pos.is_some() && np > 0).then(|| (sp / np as f64).sqrt()),
+                pitch_sd: (pitch.is_some() && np > 0).then(|| (sh / np as f64).sqrt()),
+            }
+        };
+    let screw = (0..pad.screw.len())
+        .map(|k| {
+            let s = &pad.screw[k];
+            spread(&s.direction, s.value, s.position_mm, s.pitch, &|q: &Pad| {
+                let t = &q.screw[k];
+                (t.value, t.direction, t.position_mm, t.pitch)
+            })
+        })
+        .collect();
+    let plain = (0..pad.plain.len())
+        .map(|k| {
+            let s = &pad.plain[k];
+            spread(&s.direction, s.value, None, None, &|q: &Pad| {
+                let t = &q.plain[k];
+                (t.value, t.direction, None, None)
+            })
+        })
+        .collect();
+    Some(PadUncertainty {
+        draws,
+        kept: samples.len(),
+        screw,
+        plain,
+    })
+}
+
+/// Text of an uncertainty (units as in [`format_text`]).
+pub fn format_uncertainty(pad: &Pad, u: &PadUncertainty) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "uncertainty (1 SD, Monte Carlo over {} of {} draws from the terms' standard errors, taken as independent; terms without one, e.g. prior-filled, held fixed, so this is the data's noise only):",
+        u.kept, u.draws
+    );
+    if u.kept < u.draws {
+        let _ = writeln!(
+            s,
+            "  ({} draws were not positive semi-definite and were dropped: the spread is conditional on a valid matrix)",
+            u.draws - u.kept
+        );
+    }
+    for (i, sp) in u.screw.iter().enumerate() {
+        let _ = write!(
+            s,
+            "  screw {}: value ± {:.2e} {}, direction ± {:.2} deg",
+            i + 1,
+            sp.value_sd,
+            pad.screw_value_unit(),
+            sp.direction_rms_deg
+        );
+        if let (Some(p), Some(h)) = (sp.position_rms_mm, sp.pitch_sd) {
+            let _ = write!(
+                s,
+                ", position ± {:.2} mm, pitch ± {:.3} {}",
+                p,
+                h,
+                pad.pitch_unit()
+            );
+        }
+        let _ = writeln!(s);
+    }
+    for (i, sp) in u.plain.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  {} {}: value ± {:.2e} {}, direction ± {:.2} deg",
+            match pad.form {
+                Form::Compliance => "translational",
+                Form::Stiffness => "torsional",
+            },
+            i + 1,
+            sp.value_sd,
+            pad.plain_value_unit(),
+            sp.direction_rms_deg
+        );
+    }
+    s
+}
+
 /// Human-readable text of a decomposition, units on every number.
 pub fn format_text(pad: &Pad) -> String {
     use std::fmt::Write;
@@ -592,6 +771,13 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
         decompose_compliance(&c, gap)
     }
     .map_err(|e| e.context(file.display()))?;
+    // Standard errors are those of the compliance terms; propagate them only
+    // through the compliance form.
+    let unc = if stiff {
+        None
+    } else {
+        uncertainty(&c, &pad, &rec.standard_error, UNCERTAINTY_DRAWS, 1)
+    };
     if json {
         let v = serde_json::json!({
             "file": file.display().to_string(),
@@ -599,6 +785,7 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
             "condition": rec.condition,
             "method": rec.method,
             "pad": to_json(&pad),
+            "uncertainty": unc,
         });
         println!(
             "{}",
@@ -618,6 +805,9 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
             );
         }
         print!("{}", format_text(&pad));
+        if let Some(u) = &unc {
+            print!("{}", format_uncertainty(&pad, u));
+        }
     }
     Ok(())
 }
@@ -967,6 +1157,46 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn uncertainty_matches_first_order_propagation() {
+        // C11 = I mm/N, C22 = diag(1, 2, 4)·1e-4 rad/(N·mm), C12 = 0; only the
+        // term C[AP,FE] is uncertain (SE σ = 1e-4 1/N). By hand: the FE screw
+        // (u = z, c = 4e-4) has a = C12 u / c, so a_x = δ/c and its position
+        // p = u × a = (0, δ/c, 0): RMS σ/c = 0.25 mm; its pitch u·a and every
+        // screw value (C22 is exact) do not move; the other two screws see no
+        // perturbed term at all.
+        let mut c = M6::zeros();
+        for i in 0..3 {
+            c[(i, i)] = 1.0;
+        }
+        c[(3, 3)] = 1e-4;
+        c[(4, 4)] = 2e-4;
+        c[(5, 5)] = 4e-4;
+        let mut se = [[None; 6]; 6];
+        se[0][5] = Some(1e-4);
+        let pad = decompose_compliance(&c, DEFAULT_GAP_THRESHOLD).unwrap();
+        let u = uncertainty(&c, &pad, &se, 2000, 3).unwrap();
+        assert_eq!(u.kept, 2000);
+        let fe = &u.screw[0];
+        assert_eq!(pad.screw[0].nearest_axis.0, Axis::FE);
+        let pos = fe.position_rms_mm.unwrap();
+        assert!((pos - 0.25).abs() < 0.1 * 0.25, "position RMS {pos}");
+        assert!(fe.pitch_sd.unwrap() < 1e-12 && fe.value_sd < 1e-18);
+        for s in &u.screw[1..] {
+            assert_eq!(s.position_rms_mm, Some(0.0));
+            assert_eq!(s.pitch_sd, Some(0.0));
+        }
+        // Twice the standard error: twice the spread (first order; same draws).
+        se[0][5] = Some(2e-4);
+        let u2 = uncertainty(&c, &pad, &se, 2000, 3).unwrap();
+        let r = u2.screw[0].position_rms_mm.unwrap() / pos;
+        assert!((r - 2.0).abs() < 1e-3, "ratio {r}");
+        // No standard errors: no uncertainty to report.
+        assert!(uncertainty(&c, &pad, &[[None; 6]; 6], 100, 1).is_none());
+        let text = format_uncertainty(&pad, &u);
+        assert!(text.contains("mm/rad") && text.contains("deg") && text.contains("independent"));
     }
 
     #[test]

@@ -479,6 +479,29 @@ fn personalise_lachman_only_keeps_the_prior_elsewhere_and_ignores_position_tests
             && (text.contains("[prior]") || text.contains("[derived]")),
         "{text}"
     );
+    // The written matrix carries standard errors of its identified terms, so
+    // `decompose` reports the PAD uncertainty; a matrix without them does not.
+    let out = dir.join("pers.json");
+    let mut a = base.to_vec();
+    a.extend(["--out", out.to_str().unwrap()]);
+    assert!(laxity(&a).0);
+    let (ok, text, err) = laxity(&["decompose", out.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(
+        text.contains("uncertainty (1 SD, Monte Carlo over") && text.contains("position ±"),
+        "{text}"
+    );
+    let (ok, js, _) = laxity(&["decompose", out.to_str().unwrap(), "--json"]);
+    assert!(ok);
+    let u: Value = serde_json::from_str(&js).unwrap();
+    let kept = u["uncertainty"]["kept"].as_u64().unwrap();
+    assert!(kept >= 2 && kept <= u["uncertainty"]["draws"].as_u64().unwrap());
+    assert_eq!(u["uncertainty"]["screw"].as_array().unwrap().len(), 3);
+    let plain = dir.join("plain.json");
+    write_record(&plain, &prior, 30.0, "intact", vec![]);
+    let (ok, js, _) = laxity(&["decompose", plain.to_str().unwrap(), "--json"]);
+    assert!(ok);
+    assert!(serde_json::from_str::<Value>(&js).unwrap()["uncertainty"].is_null());
     // A wrong estimator name: one line, non-zero.
     let mut a = base.to_vec();
     a.extend(["--estimator", "bogus"]);
