@@ -438,6 +438,9 @@ pub struct PadUncertainty {
     pub plain: Vec<SpringSpread>,
 }
 
+/// One spring of one draw: value, direction, position, pitch.
+type SpringDraw = (f64, [f64; 3], Option<[f64; 3]>, Option<f64>);
+
 /// Monte Carlo uncertainty of `pad` (the decomposition of `m`, same form) from
 /// the term standard errors `se` (internal units; `None` = exact). `None` if no
 /// term has a standard error or fewer than two draws stay semi-definite.
@@ -478,30 +481,29 @@ pub fn uncertainty(
         return None;
     }
     let n = samples.len() as f64;
-    let spread =
-        |nominal: &[f64; 3],
-         value: f64,
-         pos: Option<[f64; 3]>,
-         pitch: Option<f64>,
-         get: &dyn Fn(&Pad) -> (f64, [f64; 3], Option<[f64; 3]>, Option<f64>)| {
-            let (mut sv, mut sa, mut sp, mut sh, mut np) = (0.0, 0.0, 0.0, 0.0, 0usize);
-            for q in &samples {
-                let (v, dir, p, h) = get(q);
-                sv += (v - value).powi(2);
-                sa += axis_angle_deg(nominal, &dir).powi(2);
-                if let (Some(p0), Some(p1), Some(h0), Some(h1)) = (pos, p, pitch, h) {
-                    sp += (Vector3::from(p1) - Vector3::from(p0)).norm_squared();
-                    sh += (h1 - h0).powi(2);
-                    np += 1;
-                }
+    let spread = |nominal: &[f64; 3],
+                  value: f64,
+                  pos: Option<[f64; 3]>,
+                  pitch: Option<f64>,
+                  get: &dyn Fn(&Pad) -> SpringDraw| {
+        let (mut sv, mut sa, mut sp, mut sh, mut np) = (0.0, 0.0, 0.0, 0.0, 0usize);
+        for q in &samples {
+            let (v, dir, p, h) = get(q);
+            sv += (v - value).powi(2);
+            sa += axis_angle_deg(nominal, &dir).powi(2);
+            if let (Some(p0), Some(p1), Some(h0), Some(h1)) = (pos, p, pitch, h) {
+                sp += (Vector3::from(p1) - Vector3::from(p0)).norm_squared();
+                sh += (h1 - h0).powi(2);
+                np += 1;
             }
-            SpringSpread {
-                value_sd: (sv / n).sqrt(),
-                direction_rms_deg: (sa / n).sqrt(),
-                position_rms_mm: (pos.is_some() && np > 0).then(|| (sp / np as f64).sqrt()),
-                pitch_sd: (pitch.is_some() && np > 0).then(|| (sh / np as f64).sqrt()),
-            }
-        };
+        }
+        SpringSpread {
+            value_sd: (sv / n).sqrt(),
+            direction_rms_deg: (sa / n).sqrt(),
+            position_rms_mm: (pos.is_some() && np > 0).then(|| (sp / np as f64).sqrt()),
+            pitch_sd: (pitch.is_some() && np > 0).then(|| (sh / np as f64).sqrt()),
+        }
+    };
     let screw = (0..pad.screw.len())
         .map(|k| {
             let s = &pad.screw[k];
