@@ -45,13 +45,17 @@ pub const THESIS_SPECIMEN: &str = "thesis";
 ///
 /// Why this value: the printed rotational terms are rounded to ±5e-7 rad/(N·mm),
 /// i.e. ±3.2e-3 mm/N in scaled units (ℓ = 80 mm), so eigenvalues below ~1e-2
-/// mm/N are not determined by the tables at all; the floor (1e-5 to 1e-4 mm/N
-/// here, well inside that rounding) changes no matrix by more than its own
-/// rounding, while keeping the stiffest direction of the virtual knee at a
-/// plausible value (a floor near zero would give rotational stiffnesses of
-/// ~1e11 N·mm/rad, and every constrained rotation test would stop at its first
-/// sample). Consequence, shown by the report: matrices that are positive
-/// definite as printed but have an eigenvalue below the floor are moved too.
+/// mm/N are not determined by the tables at all. A floor near zero would give
+/// rotational stiffnesses of ~1e11 N·mm/rad and every constrained test would stop
+/// at its first samples (with 1e-6, 44 of 50 intact position tests reverse on
+/// ultimate load and the session holds 43 % fewer samples). The price: the floor is
+/// not small for every term. In Frobenius norm each matrix moves by ≈ 1e-4 of its
+/// size, but small translational terms move by up to ≈ 17 % (ACL-deficient 90°),
+/// and matrices positive definite as printed but with an eigenvalue below the floor
+/// are moved too. The virtual knee is therefore a plausible specimen *derived from*
+/// the tables, not the tables; the shipped population prior
+/// ([`crate::population::REPAIR_FLOOR_REL`], 1e-6) keeps every printed term within
+/// 0.25 %, so a simulated knee and the prior differ, as a real knee and a prior do.
 pub const REPAIR_FLOOR_REL: f64 = 1e-4;
 
 /// One matrix as read from a table file (before repair).
