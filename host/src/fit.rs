@@ -28,7 +28,13 @@
 //! at the test angle (the 5x5 `K₅₅⁻¹`, thesis Ch. 4.2), and the FE row and column are reported
 //! as not identified. With a prior compliance the unidentified block is completed so that the
 //! Schur complement equals the prior's (always SPD); terms that then depend on the prior are
-//! flagged not identified. Per-term standard errors come from the parameter covariance
+//! flagged not identified. Identifiability is also statistical: when a stiffness
+//! eigen-direction of the `f = K d` fit is not above twice its standard error (weak loads along
+//! it, or tests that disagree, e.g. non-linearity; an indefinite fit is the extreme case), the
+//! data do not bound the compliance there, so the compliance is reported on the determined
+//! directions only and every term such a direction touches is flagged not identified (rather
+//! than inverting noise, or fitting `d = C f`, which load noise attenuates without bound in
+//! exactly those directions). Per-term standard errors come from the parameter covariance
 //! `s² (AᵀWA)⁻¹` mapped to `C` by a numerical Jacobian (checked by Monte Carlo coverage in
 //! `host/tests/fit_coverage.rs`).
 
@@ -589,6 +595,7 @@ fn m_of(theta: &DVector<f64>, ps: &[(usize, usize)]) -> M6 {
 
 /// Weighted symmetric linear fit `y = X̃ x` with `X̃ = U M Uᵀ` on the parameters touching
 /// the excited subspace.
+#[derive(Clone)]
 struct LinFit {
     theta: DVector<f64>,
     cov: Option<DMatrix<f64>>,
@@ -880,53 +887,215 @@ fn best_fit(tests: &[&Processed], opts: &FitOptions, reg: Regression) -> Result<
         Weights::Fixed([1.0; DOF])
     };
     let lf = lin_fit(&s, &ex, weights, Some(opts.pd_floor))?;
-    if reg == Regression::LoadOnDisplacement && lf.pd_active && opts.prior.is_none() {
-        if let Some(kept) = ex.snapped.clone() {
-            // The stiffness fit is not positive definite: the tests disagree on K beyond noise
-            // (non-linearity, inconsistent tests), and inverting an indefinite K amplifies that
-            // without bound in the compliant directions. Fit the clamped compliance directly
-            // (d_kept = C_kk f_kept, exact for a linear knee with the dropped axes held), which
-            // errs in the stiff directions, where compliance is small.
-            let mut sc = stack(
-                tests,
-                Regression::DisplacementOnLoad,
-                ell,
-                opts.center_tests,
-            );
-            for v in sc.x.iter_mut().chain(sc.y.iter_mut()) {
-                for i in 0..DOF {
-                    if !kept.contains(&i) {
-                        v[i] = 0.0;
-                    }
-                }
-            }
-            let mut exc = excitation(&sc, opts.rank_tol)?;
-            if exc.snapped.as_ref() != Some(&kept) {
-                // Force the clamped model on the moved axes (the loads are weak, not absent,
-                // along the compliant directions).
-                let mut order = kept.clone();
-                order.extend((0..DOF).filter(|i| !kept.contains(i)));
-                exc.u = M6::from_fn(|i, k| if order[k] == i { 1.0 } else { 0.0 });
-                exc.r = kept.len();
-                exc.snapped = Some(kept.clone());
-            }
-            {
-                let lfc = lin_fit(&sc, &exc, weights, Some(opts.pd_floor))?;
-                let mut res = best_core(
-                    tests.len(),
-                    &sc,
-                    &exc,
-                    &lfc,
-                    opts,
-                    Regression::DisplacementOnLoad,
-                    Some(&kept),
-                )?;
-                res.notes.insert(1, "the stiffness fit f = K d was not positive definite (the tests disagree beyond noise: non-linearity or inconsistent tests); the clamped compliance was fitted directly from d = C f on the moved axes instead (load noise then attenuates C slightly)".into());
-                return Ok(res);
+    if reg == Regression::LoadOnDisplacement && opts.prior.is_none() {
+        let lfu = if lf.pd_active {
+            lin_fit(&s, &ex, weights, None)?
+        } else {
+            lf.clone()
+        };
+        if let Some(split) = stiffness_split(&ex, &lfu) {
+            if !split.dropped.is_empty() {
+                let res = best_core(tests.len(), &s, &ex, &lfu, opts, reg)?;
+                return reduced_result(res, &ex, &lfu, &split, opts.ell_mm);
             }
         }
     }
-    best_core(tests.len(), &s, &ex, &lf, opts, reg, None)
+    best_core(tests.len(), &s, &ex, &lf, opts, reg)
+}
+
+/// Stiffness eigen-directions of the identified block of a `f = K d` fit, split into those
+/// the tests determine (eigenvalue above twice its standard error, scaled N/mm) and the others.
+struct StiffnessSplit {
+    /// Kept eigenvectors of the `r×r` block (columns, basis `U`) and their eigenvalues.
+    kept: Vec<(DVector<f64>, f64)>,
+    /// Dropped eigenvectors (basis `U`), eigenvalue and standard error (scaled N/mm).
+    dropped: Vec<(DVector<f64>, f64, f64)>,
+}
+
+/// A stiffness eigenvalue counts as determined when it exceeds this many standard errors:
+/// below that the data do not exclude a zero (or negative) stiffness, i.e. an unbounded
+/// compliance, along that direction.
+const STIFFNESS_SE_FACTOR: f64 = 2.0;
+
+fn stiffness_split(ex: &Excitation, lf: &LinFit) -> Option<StiffnessSplit> {
+    let r = ex.r;
+    let cov = lf.cov.as_ref()?;
+    let m = m_of(&lf.theta, &lf.ps);
+    let e = block(&m, 0, 0, r, r).symmetric_eigen();
+    let mut kept = Vec::new();
+    let mut dropped = Vec::new();
+    for k in 0..r {
+        let v = e.eigenvectors.column(k).clone_owned();
+        let lam = e.eigenvalues[k];
+        // dλ/dθ for λ = vᵀ M v (first order; θ sets M_ab and M_ba together).
+        let g = DVector::from_fn(lf.ps.len(), |q, _| {
+            let (a, b) = lf.ps[q];
+            if b >= r {
+                0.0
+            } else if a == b {
+                v[a] * v[a]
+            } else {
+                2.0 * v[a] * v[b]
+            }
+        });
+        let se = (g.transpose() * cov * &g)[(0, 0)].max(0.0).sqrt();
+        if lam > STIFFNESS_SE_FACTOR * se {
+            kept.push((v, lam));
+        } else {
+            dropped.push((v, lam, se));
+        }
+    }
+    Some(StiffnessSplit { kept, dropped })
+}
+
+/// Scaled compliance on the kept stiffness eigen-directions of `M(θ)`, `Σ w wᵀ / λ`: each kept
+/// direction of the estimate is followed to the eigenvector of the perturbed block that
+/// overlaps it most (for the numerical Jacobian). `None` if a followed eigenvalue is not > 0.
+fn kept_compliance(
+    theta: &DVector<f64>,
+    ps: &[(usize, usize)],
+    ex: &Excitation,
+    kept: &[(DVector<f64>, f64)],
+) -> Option<M6> {
+    let r = ex.r;
+    let m = m_of(theta, ps);
+    let e = block(&m, 0, 0, r, r).symmetric_eigen();
+    let ur = ex.u.columns(0, r).clone_owned();
+    let mut cs = M6::zeros();
+    for (v0, _) in kept {
+        let k = (0..r).max_by(|&a, &b| {
+            v0.dot(&e.eigenvectors.column(a))
+                .abs()
+                .total_cmp(&v0.dot(&e.eigenvectors.column(b)).abs())
+        })?;
+        let lam = e.eigenvalues[k];
+        if !(lam > 0.0) {
+            return None;
+        }
+        let w = &ur * e.eigenvectors.column(k);
+        cs += &w * w.transpose() / lam;
+    }
+    Some(M6::from_fn(|i, j| cs[(i, j)]))
+}
+
+/// The `best` result when some stiffness eigen-directions are not determined (weak loads
+/// along them, or tests that disagree, e.g. non-linearity): inverting there would print an
+/// unbounded, noise-made compliance as if measured, and fitting `d = C f` instead is attenuated
+/// by the load noise without bound in exactly those directions. The compliance is reported on
+/// the determined directions only (`Σ w wᵀ/λ`); a term is identified only where no dropped
+/// direction can contribute to it, with its standard error from the same estimator.
+fn reduced_result(
+    mut res: FitResult,
+    ex: &Excitation,
+    lf: &LinFit,
+    split: &StiffnessSplit,
+    ell: f64,
+) -> Result<FitResult> {
+    let r = ex.r;
+    let cs = kept_compliance(&lf.theta, &lf.ps, ex, &split.kept)
+        .ok_or_else(|| Error::new("the fitted stiffness has no determined direction"))?;
+    let ur = ex.u.columns(0, r).clone_owned();
+    let dropped_w: Vec<Vector6<f64>> = split
+        .dropped
+        .iter()
+        .map(|(v, _, _)| {
+            let w = &ur * v;
+            Vector6::from_fn(|i, _| w[i])
+        })
+        .collect();
+    // A term C_ij receives w_i w_j / λ from every dropped direction w (λ unknown, possibly 0):
+    // identified only if that product vanishes for all of them.
+    let tiny = 1e-9;
+    let mut identified = res.identified;
+    for (i, row) in identified.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = *v
+                && dropped_w
+                    .iter()
+                    .all(|w| w[i].abs() < tiny || w[j].abs() < tiny);
+        }
+    }
+    let mut se = [[None; DOF]; DOF];
+    if let Some(cov) = &lf.cov {
+        let p = lf.theta.len();
+        let tscale = lf.theta.amax().max(f64::MIN_POSITIVE);
+        let mut jac = Vec::with_capacity(p);
+        for k in 0..p {
+            let h = 1e-6 * (lf.theta[k].abs() + 1e-3 * tscale);
+            let mut tp = lf.theta.clone();
+            let mut tm = lf.theta.clone();
+            tp[k] += h;
+            tm[k] -= h;
+            match (
+                kept_compliance(&tp, &lf.ps, ex, &split.kept),
+                kept_compliance(&tm, &lf.ps, ex, &split.kept),
+            ) {
+                (Some(cp), Some(cm)) => jac.push(
+                    (spd::unscale_compliance(&cp, ell) - spd::unscale_compliance(&cm, ell))
+                        / (2.0 * h),
+                ),
+                _ => break,
+            }
+        }
+        if jac.len() == p {
+            for i in 0..DOF {
+                for j in 0..DOF {
+                    if identified[i][j] {
+                        let g = DVector::from_fn(p, |k, _| jac[k][(i, j)]);
+                        se[i][j] = Some((g.transpose() * cov * &g)[(0, 0)].max(0.0).sqrt());
+                    }
+                }
+            }
+        }
+    }
+    for i in 0..DOF {
+        for j in 0..DOF {
+            if identified[i][j] && se[i][j].is_none() {
+                identified[i][j] = false;
+            }
+        }
+    }
+    res.compliance = to_array(&spd::unscale_compliance(&cs, ell));
+    res.stiffness = None;
+    res.identified = identified;
+    res.standard_error = se;
+    res.identified_rank = split.kept.len();
+    res.identified_directions = split
+        .kept
+        .iter()
+        .map(|(v, _)| {
+            let w = &ur * v;
+            std::array::from_fn(|i| w[i])
+        })
+        .collect();
+    res.notes
+        .retain(|n| !n.contains("positive-definite constraint was active"));
+    let before = format!("identified rank {r} of 6;");
+    for n in res.notes.iter_mut() {
+        if n.starts_with(&before) {
+            *n = n.replacen(
+                &before,
+                &format!(
+                    "excited rank {r} of 6 (identified rank {}, see below);",
+                    split.kept.len()
+                ),
+                1,
+            );
+        }
+    }
+    res.notes.push(format!(
+        "{} stiffness direction(s) not determined by the tests (eigenvalue not above {STIFFNESS_SE_FACTOR} standard errors; eigenvalue ± SE, scaled N/mm: {}): weak loads along them or tests that disagree (non-linearity); the compliance is reported on the {} determined directions only (identified rank {}), is not identified along the others, and every term such a direction touches is flagged not identified",
+        split.dropped.len(),
+        split
+            .dropped
+            .iter()
+            .map(|(_, l, s)| format!("{l:.3e} ± {s:.1e}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        split.kept.len(),
+        split.kept.len()
+    ));
+    Ok(res)
 }
 
 fn best_core(
@@ -936,16 +1105,12 @@ fn best_core(
     lf: &LinFit,
     opts: &FitOptions,
     reg: Regression,
-    clamped: Option<&Vec<usize>>,
 ) -> Result<FitResult> {
     let ell = opts.ell_mm;
     let r = ex.r;
-    let prior_scaled = if clamped.is_some() {
-        None
-    } else {
-        opts.prior
-            .map(|p| spd::scale_compliance(&from_array(&p), ell))
-    };
+    let prior_scaled = opts
+        .prior
+        .map(|p| spd::scale_compliance(&from_array(&p), ell));
     if let Some(p) = &prior_scaled {
         if !spd::is_spd(p) {
             return Err(Error::new(
@@ -979,13 +1144,7 @@ fn best_core(
     let uperp_norm: Vec<f64> = (0..DOF)
         .map(|i| (r..DOF).map(|k| ex.u[(i, k)].powi(2)).sum::<f64>().sqrt())
         .collect();
-    if let Some(kept) = clamped {
-        for (i, row) in identified.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = kept.contains(&i) && kept.contains(&j);
-            }
-        }
-    } else if r == DOF {
+    if r == DOF {
         identified = [[true; DOF]; DOF];
     } else if prior_used {
         let p2 = prior_scaled.map(|p| p * 2.0);
@@ -1052,11 +1211,6 @@ fn best_core(
     };
     let mut notes = Vec::new();
     let reg_note = reg;
-    let reg = if clamped.is_some() {
-        Regression::LoadOnDisplacement
-    } else {
-        reg
-    };
     let sv_unit = match reg_note {
         Regression::LoadOnDisplacement => "mm (scaled displacement)",
         Regression::DisplacementOnLoad => "N (scaled load)",

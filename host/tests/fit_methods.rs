@@ -286,3 +286,79 @@ fn best_is_consistent_where_c_fits_attenuate() {
     }
     assert!(db < dq, "best {db} vs ch4 {dq}");
 }
+
+/// A knee with one very soft direction among the five moved axes (scaled compliance 50 mm/N
+/// along a random direction orthogonal to FE, the others 0.01–0.1 mm/N, FE 0.05 mm/N): ramps to
+/// 100 N / 10 N·m on the controlled axes load that direction far below the 3 N / 0.2 N·m noise,
+/// so its stiffness is not determined.
+fn soft_knee(seed: u64) -> M6 {
+    let mut rng = Rng::new(seed);
+    let g = nalgebra::Matrix5::from_fn(|_, _| rng.normal());
+    let q = g.qr().q();
+    let d = nalgebra::Vector5::from_fn(|i, _| if i == 0 { 50.0 } else { 0.01 + 0.02 * i as f64 });
+    let c5 = q * nalgebra::Matrix5::from_diagonal(&d) * q.transpose();
+    let cs = M6::from_fn(|i, j| match (i, j) {
+        (5, 5) => 0.05,
+        (5, _) | (_, 5) => 0.0,
+        _ => c5[(i, j)],
+    });
+    spd::unscale_compliance(&cs, ELL)
+}
+
+#[test]
+fn undetermined_stiffness_directions_are_dropped_not_inverted() {
+    let mut reduced = 0;
+    for seed in 0..8u64 {
+        let c = soft_knee(300 + seed);
+        let tests = synth::position_tests(
+            &c,
+            30.0,
+            &SynthOptions::default(),
+            &mut Rng::new(400 + seed),
+        );
+        let r = fit_group(&tests, &opts(Method::Best)).unwrap();
+        let k = c.try_inverse().unwrap();
+        let g = spd::scaling(ELL);
+        let gi = g.try_inverse().unwrap();
+        let kt = gi * k * gi;
+        if r.identified_rank < 5 {
+            reduced += 1;
+            assert!(
+                r.notes
+                    .iter()
+                    .any(|n| n.contains("not determined by the tests")),
+                "{:?}",
+                r.notes
+            );
+            assert!(r.stiffness.is_none());
+            // The estimate is the compliance with the undetermined displacement directions
+            // held: W (Wᵀ K̃ W)⁻¹ Wᵀ on the kept directions W (scaled coordinates).
+            let w = nalgebra::DMatrix::from_fn(6, r.identified_rank, |i, j| {
+                r.identified_directions[j][i]
+            });
+            let kw = w.transpose() * nalgebra::DMatrix::from_fn(6, 6, |i, j| kt[(i, j)]) * &w;
+            let held = &w * kw.try_inverse().unwrap() * w.transpose();
+            let est = spd::scale_compliance(&r.compliance_m6(), ELL);
+            let est = nalgebra::DMatrix::from_fn(6, 6, |i, j| est[(i, j)]);
+            let rel_err = (&est - &held).norm() / held.norm();
+            assert!(rel_err < 0.2, "seed {seed}: {rel_err}");
+            // Every term the dropped direction touches is flagged, and none is printed.
+            let text = r.render();
+            for (i, row) in r.identified.iter().enumerate() {
+                for (j, id) in row.iter().enumerate() {
+                    assert_eq!(*id, r.standard_error[i][j].is_some());
+                }
+            }
+            assert!(text.contains("not identified"));
+        } else {
+            // Determined after all: every identified term has an SE and the matrix is SPD on
+            // the moved axes.
+            assert!(r.standard_error[0][0].is_some());
+        }
+    }
+    // The soft direction must be recognised in most repetitions (it carries < 1 N of load).
+    assert!(
+        reduced >= 6,
+        "only {reduced} of 8 fits dropped the soft direction"
+    );
+}
