@@ -5,13 +5,19 @@
 //! the thesis rig's sensor noise), pre-processes, fits (`best`), cross-validates (leave-5-out)
 //! and predicts the Lachman test from the position-control matrix. Recovered matrices are
 //! compared with the simulator's true (linear-region) compliance as Delta Norm (thesis Eq. 5.8)
-//! on the identified load subspace in scaled coordinates, and against the true FE-clamped
-//! compliance (what a fit that drops FE estimates). Writes the matrix JSON files, the QC
+//! in scaled coordinates, both measured against what the data can determine: (1) against the
+//! true compliance with the displacement directions the fit held (FE, and any stiffness
+//! direction the tests did not determine) held as well, [`synth::held_compliance`]; (2) on the
+//! true identified load subspace (the loads the true knee produces along the determined
+//! displacement directions), [`synth::load_directions`]. It also counts the identified terms
+//! whose nominal 95% interval contains that held truth. Writes the matrix JSON files, the QC
 //! tables and `summary.json` to the output folder and prints its path.
 
 use crate::error::{Error, Result};
 use crate::fit::cli::{groups, parameters};
-use crate::fit::{delta_norm_scaled, delta_norm_subspace, synth, FitOptions};
+use crate::fit::{
+    delta_norm_scaled, delta_norm_subspace, determined_displacement_directions, synth, FitOptions,
+};
 use crate::preprocess::QcTable;
 use crate::simulate::{run_detailed, SimConfig};
 use crate::spd::from_array;
@@ -35,10 +41,16 @@ pub struct DemoRow {
     pub identified_rank: usize,
     /// Axes not identified (held fixed).
     pub not_identified: Vec<String>,
-    /// Delta Norm (%) on the identified load subspace, scaled coordinates.
+    /// Delta Norm (%) on the true identified load subspace (the loads the true knee produces
+    /// along the displacement directions the fit determined), scaled coordinates.
     pub delta_norm_subspace_pct: f64,
-    /// Delta Norm (%) against the true compliance with the dropped axes held, scaled.
+    /// Delta Norm (%) against the true compliance with the displacement directions the fit
+    /// held (FE, undetermined stiffness directions) held too, scaled coordinates.
     pub delta_norm_clamped_pct: f64,
+    /// Identified terms (upper triangle) with a standard error.
+    pub identified_terms: usize,
+    /// Of those, how many nominal 95% intervals (± 1.96 SE) contain the held true value.
+    pub terms_within_95pct: usize,
     /// Cross-validation mean NRMSE of translations (%).
     pub cv_nrmse_translations_pct: Option<f64>,
     /// Cross-validation mean NRMSE of rotations (%).
@@ -70,7 +82,13 @@ pub fn run(out: &Path, seed: u64) -> Result<DemoSummary> {
         seed,
         ..SimConfig::default()
     };
-    let sims = run_detailed(&cfg)?;
+    run_config(out, &cfg)
+}
+
+/// The demo on any simulation set-up (tests use the ideal linear knee, whose matrices must be
+/// recovered exactly).
+pub fn run_config(out: &Path, cfg: &SimConfig) -> Result<DemoSummary> {
+    let sims = run_detailed(cfg)?;
     let opts = FitOptions::default();
     let mdir = out.join("matrices");
     std::fs::create_dir_all(&mdir)
@@ -89,7 +107,20 @@ pub fn run(out: &Path, seed: u64) -> Result<DemoSummary> {
                 .map(|(_, c)| from_array(c))
                 .ok_or_else(|| Error::new("demo: simulator returned no truth for an angle"))?;
             let est = from_array(&v.fit.compliance);
-            let clamped = synth::clamped_compliance(&truth, &v.fit.dropped_axes);
+            let held_dirs = determined_displacement_directions(&v.fit, opts.ell_mm);
+            let held = synth::held_compliance(&truth, &held_dirs, opts.ell_mm);
+            let true_loads = synth::load_directions(&truth, &held_dirs, opts.ell_mm);
+            let (mut n_id, mut n_in) = (0, 0);
+            for i in 0..laxity_shared::units::DOF {
+                for j in i..laxity_shared::units::DOF {
+                    if let (true, Some(se)) = (v.fit.identified[i][j], v.fit.standard_error[i][j]) {
+                        n_id += 1;
+                        if (est[(i, j)] - held[(i, j)]).abs() <= 1.96 * se {
+                            n_in += 1;
+                        }
+                    }
+                }
+            }
             let rec = v
                 .fit
                 .to_record(&g.subject, g.sources.clone(), parameters(&opts));
@@ -119,10 +150,12 @@ pub fn run(out: &Path, seed: u64) -> Result<DemoSummary> {
                 delta_norm_subspace_pct: delta_norm_subspace(
                     &est,
                     &truth,
-                    &v.fit.identified_directions,
+                    &true_loads,
                     opts.ell_mm,
                 ),
-                delta_norm_clamped_pct: delta_norm_scaled(&est, &clamped, opts.ell_mm),
+                delta_norm_clamped_pct: delta_norm_scaled(&est, &held, opts.ell_mm),
+                identified_terms: n_id,
+                terms_within_95pct: n_in,
                 cv_nrmse_translations_pct: v.cv.mean_nrmse_translations_pct,
                 cv_nrmse_rotations_pct: v.cv.mean_nrmse_rotations_pct,
                 lachman_max_error_mm: max_of(0..3),
@@ -158,14 +191,15 @@ pub fn render(s: &DemoSummary) -> String {
     let mut t = String::new();
     let _ = writeln!(
         t,
-        "{:<14} {:>5} {:>6} {:>5} {:>9} {:>10} {:>10} {:>9} {:>9} {:>12}",
+        "{:<14} {:>5} {:>6} {:>5} {:>9} {:>10} {:>10} {:>8} {:>9} {:>9} {:>14}",
         "condition",
         "flex",
         "kept",
         "rank",
-        "not id.",
-        "ΔN sub %",
-        "ΔN 5x5 %",
+        "held",
+        "ΔN load %",
+        "ΔN held %",
+        "in 95%",
         "CV tr %",
         "CV rot %",
         "Lachman err"
@@ -176,32 +210,52 @@ pub fn render(s: &DemoSummary) -> String {
             (Some(a), Some(b)) => format!("{a:.2} mm/{b:.1}°"),
             _ => "-".into(),
         };
-        let _ = writeln!(
+        let mut held = r.not_identified.join(",");
+        let extra = 6 - r.not_identified.len() - r.identified_rank.min(6 - r.not_identified.len());
+        if extra > 0 {
+            held.push_str(&format!(
+                "{}+{extra} dir",
+                if held.is_empty() { "" } else { "," }
+            ));
+        }
+        let _ =
+            writeln!(
             t,
-            "{:<14} {:>3.0}° {:>3}/{:<2} {:>5} {:>9} {:>10.2} {:>10.2} {:>9} {:>9} {:>12}",
+            "{:<14} {:>3.0}° {:>3}/{:<2} {:>5} {:>9} {:>10.2} {:>10.2} {:>8} {:>9} {:>9} {:>14}",
             r.condition,
             r.flexion_deg,
             r.kept,
             r.tests,
             r.identified_rank,
-            if r.not_identified.is_empty() {
-                "-".to_string()
-            } else {
-                r.not_identified.join(",")
-            },
+            if held.is_empty() { "-".to_string() } else { held },
             r.delta_norm_subspace_pct,
             r.delta_norm_clamped_pct,
+            format!("{}/{}", r.terms_within_95pct, r.identified_terms),
             opt(r.cv_nrmse_translations_pct),
             opt(r.cv_nrmse_rotations_pct),
             lach
         );
     }
     t.push_str(
-        "ΔN sub: Delta Norm (thesis Eq. 5.8) of recovered vs true compliance on the identified load subspace, scaled coordinates (ℓ = 80 mm);\n\
-         ΔN 5x5: against the true compliance with the unidentified axes held fixed; CV: leave-5-out mean NRMSE (range of the measured displacement);\n\
-         Lachman err: maximum absolute error predicting the Lachman test from the position-control matrix.\n\
-         The virtual knee is non-linear (toe region, stiffening) and noisy (3 N, 0.2 N·m), so ΔN measures linearisation and noise, not solver error.\n",
+        "rank: identified rank; held: axes never moved (FE) and stiffness directions the tests did not determine (beyond 2 SE), held fixed by the fit;\n\
+         ΔN load: Delta Norm (thesis Eq. 5.8, scaled coordinates, ℓ = 80 mm) of recovered vs true compliance on the true identified load subspace;\n\
+         ΔN held: against the true compliance with the same directions held; in 95%: identified terms whose nominal 95% interval contains that value;\n\
+         CV: leave-5-out mean NRMSE (range of the measured displacement); Lachman err: maximum absolute error predicting the Lachman test from the position-control matrix.\n",
     );
+    let nonlinear = s.simulation.iter().any(|p| p == "nonlinear=true");
+    let ideal = s.simulation.iter().any(|p| p == "sensor=ideal");
+    if nonlinear || !ideal {
+        t.push_str(&format!(
+            "The virtual knee is {}{}: the truth is its linear-region compliance, so ΔN measures {} as well as the fit.\n",
+            if nonlinear { "non-linear (toe region, stiffening)" } else { "linear" },
+            if ideal { "" } else { " and measured with the rig's resolution (3 N, 0.2 N·m load steps with noise; 0.022° encoder counts)" },
+            match (nonlinear, ideal) {
+                (true, true) => "linearisation",
+                (true, false) => "linearisation and sensor resolution",
+                _ => "sensor resolution",
+            }
+        ));
+    }
     t
 }
 
@@ -241,4 +295,46 @@ pub fn cmd_demo(mut args: lexopt::Parser) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ideal_linear_knee_is_recovered_exactly_and_outputs_are_written() {
+        let out = std::env::temp_dir().join(format!("laxity-demo-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let cfg = SimConfig {
+            conditions: vec!["intact".into(), "acl_deficient".into()],
+            flexion_deg: vec![30.0, 90.0],
+            ..SimConfig::ideal_linear()
+        };
+        let s = run_config(&out, &cfg).unwrap();
+        assert_eq!(s.rows.len(), 4);
+        for r in &s.rows {
+            // Noise-free linear data: every position test kept, FE the only held direction,
+            // and the recovered matrix equal to the truth on what the data determine.
+            assert_eq!(r.identified_rank, 5, "{r:?}");
+            assert_eq!(r.not_identified, vec!["FE".to_string()]);
+            assert!(r.delta_norm_subspace_pct < 1e-6, "{r:?}");
+            assert!(r.delta_norm_clamped_pct < 1e-6, "{r:?}");
+            assert_eq!(r.identified_terms, 15);
+            assert!(r.cv_nrmse_translations_pct.unwrap() < 1e-6, "{r:?}");
+            let m: crate::dataset::MatrixRecord =
+                serde_json::from_str(&std::fs::read_to_string(&r.matrix_file).unwrap()).unwrap();
+            assert_eq!(m.identified_rank, 5);
+            assert!(!m.identified[5][5] && m.standard_error[5][5].is_none());
+            assert_eq!(m.condition, r.condition);
+        }
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(summary["rows"].as_array().unwrap().len(), 4);
+        let qc = std::fs::read_to_string(out.join("qc_intact.txt")).unwrap();
+        assert!(qc.contains("AP+") && qc.contains("Table 5.1"));
+        let text = render(&s);
+        assert!(!text.contains("non-linear"), "{text}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }

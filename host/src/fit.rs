@@ -311,6 +311,31 @@ pub fn delta_norm_subspace(est: &M6, truth: &M6, dirs: &[Vec6], ell_mm: f64) -> 
     ((&es - &ts) * &q).norm() / (&ts * &q).norm() * 100.0
 }
 
+/// Orthonormal displacement directions (scaled coordinates, `ℓ`) on which a fit determined
+/// the compliance: for a `f = K d` fit the moved displacement directions (the compliance is
+/// the one with the others held: FE, and any stiffness direction the data did not determine),
+/// spanned by `C̃ q` over the identified load directions `q`; for a `d = C f` fit the
+/// displacements `C̃ q` the identified loads produce. Empty when nothing is identified.
+pub fn determined_displacement_directions(r: &FitResult, ell_mm: f64) -> Vec<Vec6> {
+    let cs = spd::scale_compliance(&r.compliance_m6(), ell_mm);
+    let n = r.identified_directions.len();
+    if n == 0 {
+        return vec![];
+    }
+    let q = DMatrix::from_fn(DOF, n, |i, k| r.identified_directions[k][i]);
+    let cd = DMatrix::from_fn(DOF, DOF, |i, j| cs[(i, j)]) * q;
+    // Orthonormal basis of the column space (SVD keeps only the non-zero directions).
+    let svd = cd.svd(true, false);
+    let Some(u) = svd.u else {
+        return vec![];
+    };
+    let smax = svd.singular_values.max();
+    (0..svd.singular_values.len())
+        .filter(|&k| svd.singular_values[k] > 1e-9 * smax)
+        .map(|k| std::array::from_fn(|i| u[(i, k)]))
+        .collect()
+}
+
 /// Fit one group of raw tests (same specimen, condition and flexion angle): pre-process, then
 /// fit. Errors name the tests and files at fault.
 pub fn fit_group(tests: &[TestData], opts: &FitOptions) -> Result<FitResult> {

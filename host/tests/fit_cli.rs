@@ -110,3 +110,42 @@ fn bad_inputs_fail_with_one_line() {
     let (ok, _, stderr) = laxity(&["fit", p.to_str().unwrap(), "--flexion", "45"]);
     assert!(!ok && stderr.contains("no test at 45 deg"), "{stderr}");
 }
+
+#[test]
+fn demo_names_its_folder_and_writes_every_group() {
+    let dir = std::env::temp_dir().join(format!("laxity-demo-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (ok, stdout, stderr) = laxity(&["demo", "--out", dir.to_str().unwrap()]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains(dir.to_str().unwrap()), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let rows = summary["rows"].as_array().unwrap();
+    // Intact and ACL-deficient at five flexion angles.
+    assert_eq!(rows.len(), 10);
+    for r in rows {
+        let m: MatrixRecord = serde_json::from_str(
+            &std::fs::read_to_string(r["matrix_file"].as_str().unwrap()).unwrap(),
+        )
+        .unwrap();
+        // Position-control tests never move FE: never reported as measured.
+        assert!(m.identified_rank <= 5);
+        for i in 0..6 {
+            assert!(!m.identified[5][i] && m.standard_error[5][i].is_none());
+        }
+        // A term is identified exactly when it has a standard error.
+        for i in 0..6 {
+            for j in 0..6 {
+                assert_eq!(m.identified[i][j], m.standard_error[i][j].is_some());
+            }
+        }
+        assert_eq!(
+            m.identified_rank,
+            r["identified_rank"].as_u64().unwrap() as usize
+        );
+    }
+    assert!(stdout.contains("intact") && stdout.contains("acl_deficient"));
+    let (ok, _, stderr) = laxity(&["demo", "--seed", "x"]);
+    assert!(!ok && stderr.contains("--seed"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -207,3 +207,42 @@ pub fn clamped_compliance(c: &M6, dropped: &[Axis]) -> M6 {
     }
     out
 }
+
+/// The compliance (internal units) of the knee `c` when its displacements are constrained to
+/// the span of `dirs` (orthonormal, scaled coordinates with `ℓ`): `D (Dᵀ K̃ D)⁻¹ Dᵀ`, unscaled.
+/// With `dirs` the kept coordinate axes it equals [`clamped_compliance`]; it is what a `best`
+/// fit estimates when it holds the directions it could not determine. Zero if `c` or the
+/// restricted stiffness is singular or `dirs` is empty.
+pub fn held_compliance(c: &M6, dirs: &[Vec6], ell_mm: f64) -> M6 {
+    let Some(k) = spd::scale_compliance(c, ell_mm).try_inverse() else {
+        return M6::zeros();
+    };
+    if dirs.is_empty() {
+        return M6::zeros();
+    }
+    let d = nalgebra::DMatrix::from_fn(DOF, dirs.len(), |i, j| dirs[j][i]);
+    let kd = nalgebra::DMatrix::from_fn(DOF, DOF, |i, j| k[(i, j)]);
+    let Some(inner) = (d.transpose() * kd * &d).try_inverse() else {
+        return M6::zeros();
+    };
+    let cs = &d * inner * d.transpose();
+    spd::unscale_compliance(&M6::from_fn(|i, j| cs[(i, j)]), ell_mm)
+}
+
+/// Orthonormal load directions (scaled coordinates) that the knee `c` produces when its
+/// displacements span `dirs` (scaled): an orthonormal basis of `K̃ D`. The true identified
+/// load subspace of position-control tests moving `dirs`.
+pub fn load_directions(c: &M6, dirs: &[Vec6], ell_mm: f64) -> Vec<Vec6> {
+    let Some(k) = spd::scale_compliance(c, ell_mm).try_inverse() else {
+        return vec![];
+    };
+    if dirs.is_empty() {
+        return vec![];
+    }
+    let d = nalgebra::DMatrix::from_fn(DOF, dirs.len(), |i, j| dirs[j][i]);
+    let kd = nalgebra::DMatrix::from_fn(DOF, DOF, |i, j| k[(i, j)]) * d;
+    let q = kd.qr().q();
+    (0..dirs.len())
+        .map(|j| std::array::from_fn(|i| q[(i, j)]))
+        .collect()
+}
