@@ -8,14 +8,36 @@
 //! Methods: J(C)₁ (`ch5-cholesky`, w = 1), J(C)₂ (w optimal), ch4-qr, best. Delta Norm in
 //! internal units over the full 6x6 (thesis), and on the identified load subspace in scaled
 //! coordinates (the part the data determine). Targets: best noise-free ≤ 1e-6 % on the
-//! subspace; a best fit ≤ 1 ms.
+//! subspace; a best fit ≤ 1 ms. For `best` also: how often it held a stiffness direction it
+//! could not determine (identified rank < 5), and the coverage of its nominal 95% intervals
+//! (estimate ± 1.96 SE against the true compliance with the same directions held), pooled over
+//! the 50 noisy matrices and over 500 noisy repetitions of one knee (per-term range).
 
 use laxity_host::fit::synth::{self, Rng, SynthOptions};
 use laxity_host::fit::{
-    delta_norm, delta_norm_subspace, fit_processed, FitOptions, Method, Weight,
+    delta_norm, delta_norm_subspace, determined_displacement_directions, fit_group, fit_processed,
+    FitOptions, FitResult, Method, Weight,
 };
 use laxity_host::preprocess::preprocess_group;
 use std::time::Instant;
+
+/// (identified terms with an SE, of which inside ± 1.96 SE of the held truth).
+fn coverage(r: &FitResult, c: &nalgebra::Matrix6<f64>, ell: f64) -> (usize, usize) {
+    let dirs = determined_displacement_directions(r, ell);
+    let held = synth::held_compliance(c, &dirs, ell);
+    let (mut n, mut k) = (0, 0);
+    for i in 0..6 {
+        for j in i..6 {
+            if let (true, Some(se)) = (r.identified[i][j], r.standard_error[i][j]) {
+                n += 1;
+                if (r.compliance[i][j] - held[(i, j)]).abs() <= 1.96 * se {
+                    k += 1;
+                }
+            }
+        }
+    }
+    (n, k)
+}
 
 fn main() {
     let ell = 80.0;
@@ -49,6 +71,7 @@ fn main() {
             let mut rng = Rng::new(2016);
             let (mut full, mut sub, mut time, mut count) = (0.0, 0.0, 0.0, 0);
             let mut worst_sub: f64 = 0.0;
+            let (mut cov_n, mut cov_k, mut held_more) = (0, 0, 0);
             for _ in 0..n {
                 let c = synth::random_compliance(&mut rng, ell, 0.01, 1.0);
                 let tests = synth::position_tests(&c, 30.0, &synth_opts, &mut rng);
@@ -74,6 +97,14 @@ fn main() {
                 let q = cols.qr().q();
                 let dirs: Vec<[f64; 6]> =
                     (0..5).map(|j| std::array::from_fn(|i| q[(i, j)])).collect();
+                if m == Method::Best {
+                    let (a, b) = coverage(&r, &c, ell);
+                    cov_n += a;
+                    cov_k += b;
+                    if r.identified_rank < 5 {
+                        held_more += 1;
+                    }
+                }
                 full += delta_norm(&est, &c);
                 let s = delta_norm_subspace(&est, &c, &dirs, ell);
                 worst_sub = worst_sub.max(s);
@@ -91,7 +122,54 @@ fn main() {
                 worst_sub,
                 count
             );
+            if m == Method::Best && synth_opts.load_noise[0] > 0.0 {
+                println!(
+                    "{:<24} identified rank < 5 in {held_more} of {count} fits; 95% intervals covering the held truth: {cov_k}/{cov_n} = {:.3}",
+                    "",
+                    cov_k as f64 / cov_n.max(1) as f64
+                );
+            }
         }
     }
+    // Coverage over repetitions of one knee (as host/tests/fit_coverage.rs, more runs).
+    let runs = 500;
+    let c = synth::random_compliance(&mut Rng::new(2024), ell, 0.02, 0.5);
+    let mut rng = Rng::new(78);
+    let mut hits = [[0usize; 6]; 6];
+    let mut seen = [[0usize; 6]; 6];
+    for _ in 0..runs {
+        let tests = synth::position_tests(&c, 30.0, &SynthOptions::default(), &mut rng);
+        let Ok(r) = fit_group(&tests, &FitOptions::default()) else {
+            continue;
+        };
+        let dirs = determined_displacement_directions(&r, ell);
+        let held = synth::held_compliance(&c, &dirs, ell);
+        for i in 0..6 {
+            for j in i..6 {
+                if let (true, Some(se)) = (r.identified[i][j], r.standard_error[i][j]) {
+                    seen[i][j] += 1;
+                    if (r.compliance[i][j] - held[(i, j)]).abs() <= 1.96 * se {
+                        hits[i][j] += 1;
+                    }
+                }
+            }
+        }
+    }
+    let (mut lo, mut hi, mut tot, mut n) = (1.0f64, 0.0f64, 0, 0);
+    for i in 0..6 {
+        for j in i..6 {
+            if seen[i][j] > 0 {
+                let f = hits[i][j] as f64 / seen[i][j] as f64;
+                lo = lo.min(f);
+                hi = hi.max(f);
+                tot += hits[i][j];
+                n += seen[i][j];
+            }
+        }
+    }
+    println!(
+        "\ncoverage of best's nominal 95% intervals, {runs} noisy repetitions of one knee (3 N, 0.2 N·m): pooled {:.3} over {n} intervals, per term {lo:.3}–{hi:.3}",
+        tot as f64 / n.max(1) as f64
+    );
     println!("\nthesis (Ch. 5): J(C)1 147 %, J(C)2 8 % mean Delta Norm (full matrix, fmincon, experimental loads)");
 }
