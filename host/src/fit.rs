@@ -1489,7 +1489,13 @@ fn ch4_fit(tests: &[Processed], opts: &FitOptions) -> Result<FitResult> {
         method: Method::Ch4Qr.name(),
         flexion_deg: 0.0,
         compliance: to_array(&c),
-        stiffness: c.try_inverse().map(|k| to_array(&k)),
+        // With fewer than six excited load directions the inverse mixes in the direction the
+        // loads never reached: not presented.
+        stiffness: if ex.r == DOF {
+            c.try_inverse().map(|k| to_array(&k))
+        } else {
+            None
+        },
         regression: Regression::DisplacementOnLoad,
         singular_values: ex.sv.clone(),
         singular_value_unit: "N (scaled load)".into(),
@@ -1748,7 +1754,13 @@ fn ch5_fit(tests: &[Processed], opts: &FitOptions, weight: Weight) -> Result<Fit
         method: Method::Ch5Cholesky(weight).name(),
         flexion_deg: 0.0,
         compliance: to_array(&c),
-        stiffness: c.try_inverse().map(|k| to_array(&k)),
+        // With fewer than six excited load directions the inverse mixes in the direction the
+        // loads never reached: not presented.
+        stiffness: if ex.r == DOF {
+            c.try_inverse().map(|k| to_array(&k))
+        } else {
+            None
+        },
         regression: Regression::DisplacementOnLoad,
         singular_values: ex.sv.clone(),
         singular_value_unit: "N (scaled load)".into(),

@@ -149,3 +149,55 @@ fn demo_names_its_folder_and_writes_every_group() {
     assert!(!ok && stderr.contains("--seed"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn nan_missing_dof_and_mixed_flexion_are_named() {
+    let c = synth::random_compliance(&mut Rng::new(7), 80.0, 0.02, 0.5);
+    let tests = synth::position_tests(&c, 30.0, &SynthOptions::default(), &mut Rng::new(3));
+    // NaN in one sample: the CSV reader names the file, the line and the column.
+    let p = write("nan.csv", &tests);
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let mut cells: Vec<String> = lines[40].split(',').map(str::to_string).collect();
+    cells[3] = "NaN".into();
+    lines[40] = cells.join(",");
+    std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+    let (ok, _, stderr) = laxity(&["fit", p.to_str().unwrap()]);
+    assert!(!ok, "{stderr}");
+    assert!(
+        stderr.contains("nan.csv:41") && stderr.contains("fx_n"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    // No IE test: a warning names the missing DoF, and IE is never printed as measured.
+    let no_ie: Vec<TestData> = tests
+        .iter()
+        .filter(|t| !t.kind.to_string().starts_with("IE"))
+        .cloned()
+        .collect();
+    let p = write("no_ie.csv", &no_ie);
+    let (ok, stdout, stderr) = laxity(&["fit", p.to_str().unwrap()]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("no IE test in the group"), "{stdout}");
+    for line in stdout
+        .lines()
+        .filter(|l| l.contains(",IE]") || l.contains("[IE,"))
+    {
+        assert!(line.ends_with("not identified"), "{line}");
+    }
+    // One test at another flexion angle: fitted as its own group, named, never pooled.
+    let mut mixed = tests.clone();
+    mixed[2].flexion_deg = 60.0;
+    let p = write("mixed.csv", &mixed);
+    let (ok, stdout, stderr) = laxity(&["fit", p.to_str().unwrap(), "--json"]);
+    assert!(ok, "{stderr}");
+    let recs: Vec<MatrixRecord> = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(recs.len(), 2);
+    let at60 = recs.iter().find(|r| r.flexion_deg == 60.0).unwrap();
+    assert_eq!(at60.identified_rank, 1);
+    assert!(
+        at60.notes.iter().any(|n| n.contains("no ML test")),
+        "{:?}",
+        at60.notes
+    );
+}

@@ -165,6 +165,7 @@ fn thesis_methods_report_that_five_dof_loads_do_not_identify_terms() {
         // The unexcited direction couples every axis: no single term is identified.
         assert!(r.identified.iter().flatten().all(|b| !*b), "{}", r.method);
         assert!(r.standard_error.iter().flatten().all(|s| s.is_none()));
+        assert!(r.stiffness.is_none(), "{}", r.method);
         assert!(r.render().contains("not identified"));
         assert!(!r.render().contains("e-"), "{}", r.render());
     }
