@@ -59,6 +59,9 @@ pub struct DemoRow {
     pub lachman_max_error_mm: Option<f64>,
     /// Lachman prediction: maximum absolute rotation error over the test (deg).
     pub lachman_max_error_deg: Option<f64>,
+    /// Lachman prediction: RMS fraction (%) of the applied load outside the identified load
+    /// subspace (the part of the prediction the position tests did not determine).
+    pub lachman_load_outside_pct: Option<f64>,
     /// Matrix file written.
     pub matrix_file: String,
 }
@@ -160,6 +163,7 @@ pub fn run_config(out: &Path, cfg: &SimConfig) -> Result<DemoSummary> {
                 cv_nrmse_rotations_pct: v.cv.mean_nrmse_rotations_pct,
                 lachman_max_error_mm: max_of(0..3),
                 lachman_max_error_deg: max_of(3..6).map(laxity_shared::units::rad_to_deg),
+                lachman_load_outside_pct: lach.map(|p| 100.0 * p.load_outside_identified),
                 matrix_file: path.display().to_string(),
             });
         }
@@ -191,7 +195,7 @@ pub fn render(s: &DemoSummary) -> String {
     let mut t = String::new();
     let _ = writeln!(
         t,
-        "{:<14} {:>5} {:>6} {:>5} {:>9} {:>10} {:>10} {:>8} {:>9} {:>9} {:>14}",
+        "{:<14} {:>5} {:>6} {:>5} {:>15} {:>10} {:>10} {:>8} {:>9} {:>9} {:>24}",
         "condition",
         "flex",
         "kept",
@@ -206,8 +210,12 @@ pub fn render(s: &DemoSummary) -> String {
     );
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
     for r in &s.rows {
-        let lach = match (r.lachman_max_error_mm, r.lachman_max_error_deg) {
-            (Some(a), Some(b)) => format!("{a:.2} mm/{b:.1}°"),
+        let lach = match (
+            r.lachman_max_error_mm,
+            r.lachman_max_error_deg,
+            r.lachman_load_outside_pct,
+        ) {
+            (Some(a), Some(b), Some(o)) => format!("{a:.2} mm/{b:.1}° ({o:.0}% out)"),
             _ => "-".into(),
         };
         let mut held = r.not_identified.join(",");
@@ -221,7 +229,7 @@ pub fn render(s: &DemoSummary) -> String {
         let _ =
             writeln!(
             t,
-            "{:<14} {:>3.0}° {:>3}/{:<2} {:>5} {:>9} {:>10.2} {:>10.2} {:>8} {:>9} {:>9} {:>14}",
+            "{:<14} {:>3.0}° {:>3}/{:<2} {:>5} {:>15} {:>10.2} {:>10.2} {:>8} {:>9} {:>9} {:>24}",
             r.condition,
             r.flexion_deg,
             r.kept,
@@ -240,7 +248,8 @@ pub fn render(s: &DemoSummary) -> String {
         "rank: identified rank; held: axes never moved (FE) and stiffness directions the tests did not determine (beyond 2 SE), held fixed by the fit;\n\
          ΔN load: Delta Norm (thesis Eq. 5.8, scaled coordinates, ℓ = 80 mm) of recovered vs true compliance on the true identified load subspace;\n\
          ΔN held: against the true compliance with the same directions held; in 95%: identified terms whose nominal 95% interval contains that value;\n\
-         CV: leave-5-out mean NRMSE (range of the measured displacement); Lachman err: maximum absolute error predicting the Lachman test from the position-control matrix.\n",
+         CV: leave-5-out mean NRMSE (range of the measured displacement); Lachman err: maximum absolute error predicting the Lachman test from the position-control matrix\n\
+         (out: RMS share of its load outside the identified load subspace, where the matrix says nothing).\n",
     );
     let nonlinear = s.simulation.iter().any(|p| p == "nonlinear=true");
     let ideal = s.simulation.iter().any(|p| p == "sensor=ideal");

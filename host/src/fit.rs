@@ -998,7 +998,7 @@ fn kept_compliance(
             return None;
         }
         let w = &ur * e.eigenvectors.column(k);
-        cs += &w * w.transpose() / lam;
+        cs += w * w.transpose() / lam;
     }
     Some(M6::from_fn(|i, j| cs[(i, j)]))
 }

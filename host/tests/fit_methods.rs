@@ -363,3 +363,74 @@ fn undetermined_stiffness_directions_are_dropped_not_inverted() {
         "only {reduced} of 8 fits dropped the soft direction"
     );
 }
+
+#[test]
+fn cross_validation_and_lachman_prediction_of_a_linear_knee() {
+    use laxity_host::preprocess::{preprocess_test, PreprocessOptions};
+    use laxity_host::validate::{cross_validate, predict_force_control, DEFAULT_BIN_EDGES};
+    let c = truth(101);
+    let o = SynthOptions::noise_free();
+    let tests = synth::position_tests(&c, 30.0, &o, &mut Rng::new(10));
+    let (kept, _) =
+        laxity_host::preprocess::preprocess_group(&tests, &PreprocessOptions::default());
+    let cv = cross_validate(&kept, &opts(Method::Best), 5).unwrap();
+    assert_eq!(cv.k, 5);
+    for i in 0..5 {
+        // Noise-free linear data: held-out samples predicted exactly.
+        assert!(cv.nrmse_pct[i].unwrap() < 1e-6, "{i}: {:?}", cv.nrmse_pct);
+        let a = cv.per_dof[i].unwrap();
+        assert!(
+            (a.slope - 1.0).abs() < 1e-6 && (a.r - 1.0).abs() < 1e-9,
+            "{a:?}"
+        );
+    }
+    // FE never moved: no range, no NRMSE.
+    assert!(cv.nrmse_pct[5].is_none() && cv.per_dof[5].is_none());
+    assert!(cross_validate(&kept, &opts(Method::Best), 1).is_err());
+    // Lachman predicted from the matrix of position tests that also move FE: exact, every
+    // sample in one bin, nothing outside the identified subspace.
+    let o6 = SynthOptions {
+        include_fe: true,
+        ..SynthOptions::noise_free()
+    };
+    let full = fit_group(
+        &synth::position_tests(&c, 30.0, &o6, &mut Rng::new(11)),
+        &opts(Method::Best),
+    )
+    .unwrap();
+    let lach = synth::lachman_test(&c, 30.0, 100.0, &o, &mut Rng::new(12));
+    let fine = PreprocessOptions {
+        samples: 100,
+        ..PreprocessOptions::default()
+    };
+    let p = preprocess_test(&lach, &fine).unwrap();
+    let pred = predict_force_control(
+        &full.compliance_m6(),
+        &full.identified_directions,
+        &p,
+        &DEFAULT_BIN_EDGES,
+        ELL,
+    );
+    assert_eq!(pred.load_unit, "N");
+    assert_eq!(pred.bins.len(), 3);
+    assert_eq!(pred.bins.iter().map(|b| b.n).sum::<usize>(), 100);
+    // Bins are thirds of the peak applied load increment (AP force about the start frame).
+    let peak = p.load.iter().map(|f| f[0].abs()).fold(0.0, f64::max);
+    assert!(peak > 50.0 && (pred.bins[2].to - peak).abs() < 1e-9 * peak);
+    assert!((pred.bins[1].to - peak * 2.0 / 3.0).abs() < 1e-9 * peak);
+    for b in &pred.bins {
+        assert!(b.max_abs_error.iter().all(|e| *e < 1e-9), "{b:?}");
+    }
+    assert!(pred.load_outside_identified < 1e-9);
+    // From the 5-DoF matrix the Lachman load (pure AP force) partly lies outside the identified
+    // load subspace, and that share is reported.
+    let five = fit_group(&tests, &opts(Method::Best)).unwrap();
+    let pred5 = predict_force_control(
+        &five.compliance_m6(),
+        &five.identified_directions,
+        &p,
+        &DEFAULT_BIN_EDGES,
+        ELL,
+    );
+    assert!(pred5.load_outside_identified > 1e-3);
+}
