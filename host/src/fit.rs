@@ -1028,8 +1028,9 @@ fn reduced_result(
             Vector6::from_fn(|i, _| w[i])
         })
         .collect();
-    // A term C_ij receives w_i w_j / λ from every dropped direction w (λ unknown, possibly 0):
-    // identified only if that product vanishes for all of them.
+    // As for an axis the tests never moved (FE): a term is identified only if neither of its
+    // axes leans on a dropped (held) direction. A dropped direction along axis k makes this the
+    // compliance with k held, whose k row and column are not measured (not zeros).
     let tiny = 1e-9;
     let mut identified = res.identified;
     for (i, row) in identified.iter_mut().enumerate() {
@@ -1037,7 +1038,7 @@ fn reduced_result(
             *v = *v
                 && dropped_w
                     .iter()
-                    .all(|w| w[i].abs() < tiny || w[j].abs() < tiny);
+                    .all(|w| w[i].abs() < tiny && w[j].abs() < tiny);
         }
     }
     let mut se = [[None; DOF]; DOF];
