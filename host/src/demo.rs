@@ -11,7 +11,9 @@
 //! true identified load subspace (the loads the true knee produces along the determined
 //! displacement directions), [`synth::load_directions`]. It also counts the identified terms
 //! whose nominal 95% interval contains that held truth. Writes the matrix JSON files, the QC
-//! tables and `summary.json` to the output folder and prints its path.
+//! tables, `recovered_vs_true.txt` (every term, recovered ± SE next to the truth, or "not
+//! identified" next to the full truth) and `summary.json` to the output folder and prints its
+//! path.
 
 use crate::error::{Error, Result};
 use crate::fit::cli::{groups, parameters};
@@ -22,6 +24,7 @@ use crate::preprocess::QcTable;
 use crate::simulate::{run_detailed, SimConfig};
 use crate::spd::from_array;
 use crate::validate::validate_group;
+use laxity_shared::units::{compliance_unit, Axis};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -97,6 +100,10 @@ pub fn run_config(out: &Path, cfg: &SimConfig) -> Result<DemoSummary> {
     std::fs::create_dir_all(&mdir)
         .map_err(|e| Error::file(&mdir, format!("cannot create the output folder: {e}")))?;
     let mut rows = Vec::new();
+    let mut terms = String::from(
+        "Recovered vs true compliance, per group (internal units; true = the simulator's linear-region\n\
+         compliance with the directions the fit held held too; ± = standard error).\n",
+    );
     for sim in &sims {
         let cond = sim.dataset.subject.condition.clone();
         let mut qc_all = QcTable::default();
@@ -143,6 +150,30 @@ pub fn run_config(out: &Path, cfg: &SimConfig) -> Result<DemoSummary> {
                 })
             };
             qc_all.rows.extend(v.fit.qc.rows.clone());
+            let _ = writeln!(
+                terms,
+                "\n== {cond} at {:.0} deg: identified rank {}",
+                g.flexion_deg, v.fit.identified_rank
+            );
+            for a in Axis::ALL {
+                for b in Axis::ALL.into_iter().filter(|b| *b >= a) {
+                    let (i, j) = (a.index(), b.index());
+                    let unit = compliance_unit(a, b);
+                    let _ = match (v.fit.identified[i][j], v.fit.standard_error[i][j]) {
+                        (true, Some(se)) => writeln!(
+                            terms,
+                            "  C[{a},{b}] = {:+.4e} ± {se:.1e} {unit}   true {:+.4e} {unit}",
+                            est[(i, j)],
+                            held[(i, j)]
+                        ),
+                        _ => writeln!(
+                            terms,
+                            "  C[{a},{b}] = not identified   (true {:+.4e} {unit})",
+                            truth[(i, j)]
+                        ),
+                    };
+                }
+            }
             rows.push(DemoRow {
                 condition: cond.clone(),
                 flexion_deg: g.flexion_deg,
@@ -176,6 +207,8 @@ pub fn run_config(out: &Path, cfg: &SimConfig) -> Result<DemoSummary> {
         std::fs::write(&qpath, text)
             .map_err(|e| Error::file(&qpath, format!("cannot write: {e}")))?;
     }
+    let tpath = out.join("recovered_vs_true.txt");
+    std::fs::write(&tpath, terms).map_err(|e| Error::file(&tpath, format!("cannot write: {e}")))?;
     let summary = DemoSummary {
         simulation: cfg.parameters(),
         fit: parameters(&opts),
@@ -299,7 +332,7 @@ pub fn cmd_demo(mut args: lexopt::Parser) -> Result<()> {
     let s = run(&out, seed)?;
     print!("{}", render(&s));
     println!(
-        "outputs (matrix JSON files, QC tables, summary.json) in {} ({:.1} s)",
+        "outputs (matrix JSON files, QC tables, recovered_vs_true.txt, summary.json) in {} ({:.1} s)",
         out.display(),
         t0.elapsed().as_secs_f64()
     );
@@ -342,6 +375,9 @@ mod tests {
         assert_eq!(summary["rows"].as_array().unwrap().len(), 4);
         let qc = std::fs::read_to_string(out.join("qc_intact.txt")).unwrap();
         assert!(qc.contains("AP+") && qc.contains("Table 5.1"));
+        let terms = std::fs::read_to_string(out.join("recovered_vs_true.txt")).unwrap();
+        assert_eq!(terms.matches("C[FE,FE] = not identified").count(), 4);
+        assert_eq!(terms.matches("C[AP,AP] = +").count(), 4);
         let text = render(&s);
         assert!(!text.contains("non-linear"), "{text}");
         let _ = std::fs::remove_dir_all(&out);
