@@ -667,6 +667,26 @@ mod tests {
     }
 
     #[test]
+    fn rotations_use_the_angular_equivalent_threshold() {
+        // 1e-4 rad per frame, below 0.02 mm / 80 mm = 2.5e-4 rad: cumulated rule. The rotation
+        // first exceeds 2.5e-4 rad at the third ramp frame (3e-4 rad) = index 7, start 6.
+        let mut t = ramp_test(Axis::AA, Direction::Positive, 5, 60);
+        for d in t.displacement.iter_mut() {
+            d[3] *= 0.1;
+        }
+        let p = preprocess_test(&t, &PreprocessOptions::default()).unwrap();
+        assert_eq!(p.start, 6);
+        // With ℓ = 25 mm the threshold is 8e-4 rad: first exceeded at the ninth ramp frame
+        // (9e-4 rad) = index 13, start 12.
+        let o = PreprocessOptions {
+            ell_mm: 25.0,
+            ..PreprocessOptions::default()
+        };
+        let p = preprocess_test(&t, &o).unwrap();
+        assert_eq!(p.start, 12);
+    }
+
+    #[test]
     fn rejections_name_the_problem() {
         let o = PreprocessOptions::default();
         let mut t = ramp_test(Axis::IE, Direction::Positive, 5, 30);

@@ -434,3 +434,30 @@ fn cross_validation_and_lachman_prediction_of_a_linear_knee() {
     );
     assert!(pred5.load_outside_identified > 1e-3);
 }
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        /// Noise-free tests of any SPD knee: `best` returns the FE-clamped compliance, and the
+        /// held compliance on the kept axes is that same matrix (two independent formulas).
+        #[test]
+        fn best_recovers_any_noise_free_knee(seed in 0u64..1_000_000, lo in 0.005f64..0.05, span in 2.0f64..100.0) {
+            let c = synth::random_compliance(&mut Rng::new(seed), ELL, lo, lo * span);
+            let tests = synth::position_tests(&c, 30.0, &SynthOptions::noise_free(), &mut Rng::new(seed ^ 1));
+            let r = fit_group(&tests, &opts(Method::Best)).unwrap();
+            prop_assert_eq!(r.identified_rank, 5);
+            let clamped = synth::clamped_compliance(&c, &[Axis::FE]);
+            prop_assert!(rel(&r.compliance_m6(), &clamped) < 1e-8, "{}", rel(&r.compliance_m6(), &clamped));
+            let axes: Vec<[f64; 6]> = (0..5).map(|k| std::array::from_fn(|i| if i == k { 1.0 } else { 0.0 })).collect();
+            let held = synth::held_compliance(&c, &axes, ELL);
+            prop_assert!(rel(&held, &clamped) < 1e-10);
+            let dirs = laxity_host::fit::determined_displacement_directions(&r, ELL);
+            prop_assert_eq!(dirs.len(), 5);
+            prop_assert!(dirs.iter().all(|d| d[5].abs() < 1e-9));
+        }
+    }
+}
