@@ -436,8 +436,11 @@ fn cross_validation_and_lachman_prediction_of_a_linear_knee() {
 }
 
 mod props {
-    use super::*;
-    use proptest::prelude::*;
+    use super::{opts, rel, ELL};
+    use laxity_host::fit::synth::{self, Rng, SynthOptions};
+    use laxity_host::fit::{fit_group, Method};
+    use laxity_shared::units::Axis;
+    use proptest::prelude::{prop_assert, prop_assert_eq, proptest, ProptestConfig};
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(24))]
