@@ -165,6 +165,7 @@ fn thesis_methods_report_that_five_dof_loads_do_not_identify_terms() {
         // The unexcited direction couples every axis: no single term is identified.
         assert!(r.identified.iter().flatten().all(|b| !*b), "{}", r.method);
         assert!(r.standard_error.iter().flatten().all(|s| s.is_none()));
+        assert!(r.stiffness.is_none(), "{}", r.method);
         assert!(r.render().contains("not identified"));
         assert!(!r.render().contains("e-"), "{}", r.render());
     }
@@ -285,4 +286,181 @@ fn best_is_consistent_where_c_fits_attenuate() {
         dq += delta_norm_subspace(&q.compliance_m6(), &c, &b.identified_directions, ELL);
     }
     assert!(db < dq, "best {db} vs ch4 {dq}");
+}
+
+/// A knee with one very soft direction among the five moved axes (scaled compliance 50 mm/N
+/// along a random direction orthogonal to FE, the others 0.01–0.1 mm/N, FE 0.05 mm/N): ramps to
+/// 100 N / 10 N·m on the controlled axes load that direction far below the 3 N / 0.2 N·m noise,
+/// so its stiffness is not determined.
+fn soft_knee(seed: u64) -> M6 {
+    let mut rng = Rng::new(seed);
+    let g = nalgebra::Matrix5::from_fn(|_, _| rng.normal());
+    let q = g.qr().q();
+    let d = nalgebra::Vector5::from_fn(|i, _| if i == 0 { 50.0 } else { 0.01 + 0.02 * i as f64 });
+    let c5 = q * nalgebra::Matrix5::from_diagonal(&d) * q.transpose();
+    let cs = M6::from_fn(|i, j| match (i, j) {
+        (5, 5) => 0.05,
+        (5, _) | (_, 5) => 0.0,
+        _ => c5[(i, j)],
+    });
+    spd::unscale_compliance(&cs, ELL)
+}
+
+#[test]
+fn undetermined_stiffness_directions_are_dropped_not_inverted() {
+    let mut reduced = 0;
+    for seed in 0..8u64 {
+        let c = soft_knee(300 + seed);
+        let tests = synth::position_tests(
+            &c,
+            30.0,
+            &SynthOptions::default(),
+            &mut Rng::new(400 + seed),
+        );
+        let r = fit_group(&tests, &opts(Method::Best)).unwrap();
+        let k = c.try_inverse().unwrap();
+        let g = spd::scaling(ELL);
+        let gi = g.try_inverse().unwrap();
+        let kt = gi * k * gi;
+        if r.identified_rank < 5 {
+            reduced += 1;
+            assert!(
+                r.notes
+                    .iter()
+                    .any(|n| n.contains("not determined by the tests")),
+                "{:?}",
+                r.notes
+            );
+            assert!(r.stiffness.is_none());
+            // The estimate is the compliance with the undetermined displacement directions
+            // held: W (Wᵀ K̃ W)⁻¹ Wᵀ on the kept directions W (scaled coordinates).
+            let w = nalgebra::DMatrix::from_fn(6, r.identified_rank, |i, j| {
+                r.identified_directions[j][i]
+            });
+            let kw = w.transpose() * nalgebra::DMatrix::from_fn(6, 6, |i, j| kt[(i, j)]) * &w;
+            let held = &w * kw.try_inverse().unwrap() * w.transpose();
+            let est = spd::scale_compliance(&r.compliance_m6(), ELL);
+            let est = nalgebra::DMatrix::from_fn(6, 6, |i, j| est[(i, j)]);
+            let rel_err = (&est - &held).norm() / held.norm();
+            assert!(rel_err < 0.2, "seed {seed}: {rel_err}");
+            // Every term the dropped direction touches is flagged, and none is printed.
+            let text = r.render();
+            for (i, row) in r.identified.iter().enumerate() {
+                for (j, id) in row.iter().enumerate() {
+                    assert_eq!(*id, r.standard_error[i][j].is_some());
+                }
+            }
+            assert!(text.contains("not identified"));
+        } else {
+            // Determined after all: every identified term has an SE and the matrix is SPD on
+            // the moved axes.
+            assert!(r.standard_error[0][0].is_some());
+        }
+    }
+    // The soft direction must be recognised in most repetitions (it carries < 1 N of load).
+    assert!(
+        reduced >= 6,
+        "only {reduced} of 8 fits dropped the soft direction"
+    );
+}
+
+#[test]
+fn cross_validation_and_lachman_prediction_of_a_linear_knee() {
+    use laxity_host::preprocess::{preprocess_test, PreprocessOptions};
+    use laxity_host::validate::{cross_validate, predict_force_control, DEFAULT_BIN_EDGES};
+    let c = truth(101);
+    let o = SynthOptions::noise_free();
+    let tests = synth::position_tests(&c, 30.0, &o, &mut Rng::new(10));
+    let (kept, _) =
+        laxity_host::preprocess::preprocess_group(&tests, &PreprocessOptions::default());
+    let cv = cross_validate(&kept, &opts(Method::Best), 5).unwrap();
+    assert_eq!(cv.k, 5);
+    for i in 0..5 {
+        // Noise-free linear data: held-out samples predicted exactly.
+        assert!(cv.nrmse_pct[i].unwrap() < 1e-6, "{i}: {:?}", cv.nrmse_pct);
+        let a = cv.per_dof[i].unwrap();
+        assert!(
+            (a.slope - 1.0).abs() < 1e-6 && (a.r - 1.0).abs() < 1e-9,
+            "{a:?}"
+        );
+    }
+    // FE never moved: no range, no NRMSE.
+    assert!(cv.nrmse_pct[5].is_none() && cv.per_dof[5].is_none());
+    assert!(cross_validate(&kept, &opts(Method::Best), 1).is_err());
+    // Lachman predicted from the matrix of position tests that also move FE: exact, every
+    // sample in one bin, nothing outside the identified subspace.
+    let o6 = SynthOptions {
+        include_fe: true,
+        ..SynthOptions::noise_free()
+    };
+    let full = fit_group(
+        &synth::position_tests(&c, 30.0, &o6, &mut Rng::new(11)),
+        &opts(Method::Best),
+    )
+    .unwrap();
+    let lach = synth::lachman_test(&c, 30.0, 100.0, &o, &mut Rng::new(12));
+    let fine = PreprocessOptions {
+        samples: 100,
+        ..PreprocessOptions::default()
+    };
+    let p = preprocess_test(&lach, &fine).unwrap();
+    let pred = predict_force_control(
+        &full.compliance_m6(),
+        &full.identified_directions,
+        &p,
+        &DEFAULT_BIN_EDGES,
+        ELL,
+    );
+    assert_eq!(pred.load_unit, "N");
+    assert_eq!(pred.bins.len(), 3);
+    assert_eq!(pred.bins.iter().map(|b| b.n).sum::<usize>(), 100);
+    // Bins are thirds of the peak applied load increment (AP force about the start frame).
+    let peak = p.load.iter().map(|f| f[0].abs()).fold(0.0, f64::max);
+    assert!(peak > 50.0 && (pred.bins[2].to - peak).abs() < 1e-9 * peak);
+    assert!((pred.bins[1].to - peak * 2.0 / 3.0).abs() < 1e-9 * peak);
+    for b in &pred.bins {
+        assert!(b.max_abs_error.iter().all(|e| *e < 1e-9), "{b:?}");
+    }
+    assert!(pred.load_outside_identified < 1e-9);
+    // From the 5-DoF matrix the Lachman load (pure AP force) partly lies outside the identified
+    // load subspace, and that share is reported.
+    let five = fit_group(&tests, &opts(Method::Best)).unwrap();
+    let pred5 = predict_force_control(
+        &five.compliance_m6(),
+        &five.identified_directions,
+        &p,
+        &DEFAULT_BIN_EDGES,
+        ELL,
+    );
+    assert!(pred5.load_outside_identified > 1e-3);
+}
+
+mod props {
+    use super::{opts, rel, ELL};
+    use laxity_host::fit::synth::{self, Rng, SynthOptions};
+    use laxity_host::fit::{fit_group, Method};
+    use laxity_shared::units::Axis;
+    use proptest::prelude::{prop_assert, prop_assert_eq, proptest, ProptestConfig};
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        /// Noise-free tests of any SPD knee: `best` returns the FE-clamped compliance, and the
+        /// held compliance on the kept axes is that same matrix (two independent formulas).
+        #[test]
+        fn best_recovers_any_noise_free_knee(seed in 0u64..1_000_000, lo in 0.005f64..0.05, span in 2.0f64..100.0) {
+            let c = synth::random_compliance(&mut Rng::new(seed), ELL, lo, lo * span);
+            let tests = synth::position_tests(&c, 30.0, &SynthOptions::noise_free(), &mut Rng::new(seed ^ 1));
+            let r = fit_group(&tests, &opts(Method::Best)).unwrap();
+            prop_assert_eq!(r.identified_rank, 5);
+            let clamped = synth::clamped_compliance(&c, &[Axis::FE]);
+            prop_assert!(rel(&r.compliance_m6(), &clamped) < 1e-8, "{}", rel(&r.compliance_m6(), &clamped));
+            let axes: Vec<[f64; 6]> = (0..5).map(|k| std::array::from_fn(|i| if i == k { 1.0 } else { 0.0 })).collect();
+            let held = synth::held_compliance(&c, &axes, ELL);
+            prop_assert!(rel(&held, &clamped) < 1e-10);
+            let dirs = laxity_host::fit::determined_displacement_directions(&r, ELL);
+            prop_assert_eq!(dirs.len(), 5);
+            prop_assert!(dirs.iter().all(|d| d[5].abs() < 1e-9));
+        }
+    }
 }
