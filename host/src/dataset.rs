@@ -75,7 +75,10 @@ pub struct Source {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MatrixRecord {
     /// Compliance matrix, rows and columns in the conventions order, internal units
-    /// (mm/N, 1/N, rad/(N·mm)).
+    /// (mm/N, 1/N, rad/(N·mm)). Only terms with `identified[i][j]` were determined by the
+    /// data: rows and columns of axes the tests never moved are 0 (that axis held fixed,
+    /// the compliance of the reduced joint), prior-filled terms hold the prior; `notes`
+    /// says which. Read `identified` before using a term.
     pub compliance: Mat6,
     /// Its inverse, the stiffness matrix (N/mm, N, N·mm/rad), when it exists.
     pub stiffness: Option<Mat6>,
