@@ -139,6 +139,10 @@ pub fn run(out: &Path, seed: u64) -> Result<DemoSummary> {
         std::fs::write(&qpath, text)
             .map_err(|e| Error::file(&qpath, format!("cannot write: {e}")))?;
     }
+    // The HTML report of the same datasets and matrix files (`laxity report`).
+    let datasets: Vec<_> = sims.iter().map(|s| s.dataset.clone()).collect();
+    let files: Vec<PathBuf> = rows.iter().map(|r| PathBuf::from(&r.matrix_file)).collect();
+    crate::report::write_demo(out, &datasets, &files)?;
     let summary = DemoSummary {
         simulation: cfg.parameters(),
         fit: parameters(&opts),
@@ -240,5 +244,6 @@ pub fn cmd_demo(mut args: lexopt::Parser) -> Result<()> {
         out.display(),
         t0.elapsed().as_secs_f64()
     );
+    println!("report: {}", crate::report::page_path(&out).display());
     Ok(())
 }

@@ -12,8 +12,10 @@ use laxity_host::report::html::{self, Block, Figure, Page, Section};
 use laxity_host::report::plots::{BlandAltmanPlot, ScatterPlot, SpringFigure, SpringLine};
 use laxity_host::report::{self, ReportData, LACHMAN_FORCES_N};
 use laxity_shared::units::{Axis, Direction, Side, TestKind};
+use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 fn chromium() -> PathBuf {
     let p = std::env::var_os("LAXITY_CHROMIUM")
@@ -36,6 +38,47 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
+/// A hung browser must fail the test, not stall CI: each run is killed after this.
+/// (A guard against hangs, not a speed assertion: a normal run takes seconds.)
+const CHROMIUM_GUARD: Duration = Duration::from_secs(180);
+
+/// Wait for `child`, reading its output; kill it and panic when `guard` expires.
+fn wait_guarded(mut child: Child, guard: Duration) -> Output {
+    let mut so = child.stdout.take().unwrap();
+    let mut se = child.stderr.take().unwrap();
+    let ro = std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = so.read_to_end(&mut b);
+        b
+    });
+    let re = std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = se.read_to_end(&mut b);
+        b
+    });
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("cannot wait for chromium") {
+            break s;
+        }
+        if t0.elapsed() > guard {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "chromium did not finish within {} s (killed); stderr: {}",
+                guard.as_secs(),
+                String::from_utf8_lossy(&re.join().unwrap_or_default())
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    Output {
+        status,
+        stdout: ro.join().unwrap(),
+        stderr: re.join().unwrap(),
+    }
+}
+
 /// What one Chromium run returned.
 struct Run {
     stdout: String,
@@ -47,7 +90,7 @@ fn chromium_run(page: &Path, work: &Path, extra: &[String]) -> Run {
     let profile = work.join(format!("profile-{}", extra.len()));
     let _ = std::fs::remove_dir_all(&profile);
     let url = format!("file://{}", page.canonicalize().unwrap().display());
-    let out = Command::new(chromium())
+    let child = Command::new(chromium())
         .args([
             "--headless",
             "--no-sandbox",
@@ -67,8 +110,12 @@ fn chromium_run(page: &Path, work: &Path, extra: &[String]) -> Run {
         .arg(format!("--user-data-dir={}", profile.display()))
         .args(extra)
         .arg(&url)
-        .output()
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .expect("cannot start chromium");
+    let out = wait_guarded(child, CHROMIUM_GUARD);
     assert!(
         out.status.success(),
         "chromium failed ({}): {}",
@@ -328,7 +375,13 @@ fn report_data() -> ReportData {
     ));
     // The matrices of the same knees predicted their Lachman tests.
     assert_eq!(d.bland_altman.len(), 2);
-    assert_eq!(d.cross_validation.len(), 2);
+    let pred = |d: &ReportData| {
+        d.cross_validation
+            .iter()
+            .filter(|(p, _)| p.id.starts_with("pred-lachman"))
+            .count()
+    };
+    assert_eq!(pred(&d), 2);
 
     // Cross-validation: predictions = measured + noise-like deterministic error.
     for (k, (name, unit, amp)) in [("AP translation", "mm", 5.0), ("IE rotation", "deg", 15.0)]
@@ -459,20 +512,39 @@ fn num(v: &serde_json::Value, k: &str) -> i64 {
     v[k].as_i64().unwrap_or_else(|| panic!("no {k} in {v}"))
 }
 
-/// Write the report of `data`, then check it as XML and in the browser: every
-/// expected figure drawn with its data marks, fonts loaded, no console message.
-/// Returns the page path.
-fn write_and_check(work: &Path, data: &ReportData, kinds: &[&str]) -> PathBuf {
-    let page = report::build_page(data);
-    let expected = figure_ids(&page);
-    let path = report::write(work, data).unwrap();
-    let html = std::fs::read_to_string(&path).unwrap();
+/// `(id, kind)` of every `<figure id=".." data-fig="..">` of a page, in order.
+fn html_figures(html: &str) -> Vec<(String, String)> {
+    let attr = |tag: &str, k: &str| -> String {
+        let key = format!("{k}=\"");
+        let a = tag.find(&key).unwrap_or_else(|| panic!("no {k} in {tag}")) + key.len();
+        tag[a..a + tag[a..].find('"').unwrap()].to_string()
+    };
+    html.match_indices("<figure ")
+        .map(|(a, _)| {
+            let tag = &html[a..a + html[a..].find('>').unwrap()];
+            (attr(tag, "id"), attr(tag, "data-fig"))
+        })
+        .collect()
+}
+
+/// Check a written page on its own, whoever wrote it: every SVG well-formed XML
+/// (one per figure), nothing fetched from outside, every character in the embedded
+/// font, each kind of `kinds` present; then in the browser: no console message,
+/// no error, both font faces loaded, every figure of the HTML rendered with a
+/// real box, drawn extent and labels. Returns the figures and the self-check.
+fn check_page(
+    work: &Path,
+    path: &Path,
+    kinds: &[&str],
+) -> (Vec<(String, String)>, serde_json::Value) {
+    let html = std::fs::read_to_string(path).unwrap();
+    let expected = html_figures(&html);
+    assert!(!expected.is_empty(), "no figures at all");
 
     // Each kind of figure is there.
     for kind in kinds {
         assert!(expected.iter().any(|(_, k)| k == kind), "no {kind} figure");
     }
-
     // Every SVG is well-formed XML with the SVG namespace, one per figure.
     let all = svgs(&html);
     assert_eq!(all.len(), expected.len());
@@ -525,7 +597,7 @@ fn write_and_check(work: &Path, data: &ReportData, kinds: &[&str]) -> PathBuf {
     assert!(text.contains("Compliance matrices") && text.contains("N·m"));
 
     // The browser: DOM after scripts, console messages.
-    let run = chromium_run(&path, work, &["--dump-dom".into()]);
+    let run = chromium_run(path, work, &["--dump-dom".into()]);
     let console = console_lines(&run.stderr);
     assert!(console.is_empty(), "console messages: {console:#?}");
     let r = self_check(&run.stdout);
@@ -543,6 +615,37 @@ fn write_and_check(work: &Path, data: &ReportData, kinds: &[&str]) -> PathBuf {
         })
         .collect();
     assert_eq!(got, expected, "figures in the rendered DOM");
+    for f in figs {
+        let tags = &f["tags"];
+        let t = |k: &str| tags[k].as_i64().unwrap_or(0);
+        assert!(num(f, "w") > 100 && num(f, "h") > 100, "figure box {f}");
+        assert!(num(f, "bw") > 100 && num(f, "bh") > 100, "drawn extent {f}");
+        assert!(t("text") >= 5, "few labels: {f}");
+        // What "non-empty" means for each kind, whatever the data: its marks are there.
+        match f["kind"].as_str().unwrap() {
+            "curves" => assert!(t("polyline") >= 1, "no curve: {f}"),
+            "matrix" => assert!(t("rect") >= 36 + 40, "36 cells + colour bar: {f}"),
+            "scatter" => assert!(num(f, "dots") >= 1 && t("line") >= 1, "{f}"),
+            "bland-altman" => assert!(num(f, "dots") >= 1 && t("line") >= 3, "{f}"),
+            "springs" => assert!(t("line") >= 2, "spring lines: {f}"),
+            "bars" => assert!(t("rect") >= 3, "bars: {f}"),
+            k => panic!("unexpected kind {k}"),
+        }
+    }
+    assert_eq!(r["ok"], serde_json::Value::Bool(true));
+    assert!(run.stdout.contains("figures drawn"));
+    (expected, r)
+}
+
+/// Write the report of `data`, check the page ([`check_page`]), then check each
+/// figure against the data it came from. Returns the page path.
+fn write_and_check(work: &Path, data: &ReportData, kinds: &[&str]) -> PathBuf {
+    let page = report::build_page(data);
+    let expected = figure_ids(&page);
+    let path = report::write(work, data).unwrap();
+    let (in_html, r) = check_page(work, &path, kinds);
+    assert_eq!(in_html, expected, "figures of the page");
+    let figs = r["figures"].as_array().unwrap();
     // Data points per scatter/Bland–Altman figure (drawing thins above 2500).
     let points_of = |f: &serde_json::Value| -> i64 {
         let id = f["id"].as_str().unwrap();
@@ -559,22 +662,20 @@ fn write_and_check(work: &Path, data: &ReportData, kinds: &[&str]) -> PathBuf {
             .map(|(_, n)| n)
             .unwrap_or_else(|| panic!("no data for {id}"));
         assert!(n > 0, "{id} has no points");
-        // thin(): every ceil(n/2500)-th point.
-        n.div_ceil(n.div_ceil(2500)) as i64
+        // thin(): every ceil(n/max)-th point.
+        let max = report::plots::SCATTER_POINTS;
+        n.div_ceil(n.div_ceil(max)) as i64
     };
     for f in figs {
         let tags = &f["tags"];
         let t = |k: &str| tags[k].as_i64().unwrap_or(0);
-        assert!(num(f, "w") > 100 && num(f, "h") > 100, "figure box {f}");
-        assert!(num(f, "bw") > 100 && num(f, "bh") > 100, "drawn extent {f}");
-        assert!(t("text") >= 5, "few labels: {f}");
         // What "non-empty" means for each kind: the data marks are there.
         match f["kind"].as_str().unwrap() {
             "curves" => assert!(t("polyline") >= 2, "both knees' curves: {f}"),
             "matrix" => assert!(t("rect") >= 36 + 40, "36 cells + colour bar: {f}"),
-            "scatter" => assert!(t("circle") >= points_of(f), "every point: {f}"),
+            "scatter" => assert_eq!(num(f, "dots"), points_of(f), "every point: {f}"),
             "bland-altman" => {
-                assert!(t("circle") >= points_of(f) && t("line") >= 3, "{f}")
+                assert!(num(f, "dots") == points_of(f) && t("line") >= 3, "{f}")
             }
             "springs" => assert!(t("line") >= 6, "spring lines: {f}"),
             "bars" => {
@@ -604,9 +705,6 @@ fn write_and_check(work: &Path, data: &ReportData, kinds: &[&str]) -> PathBuf {
             "{lach}"
         );
     }
-    assert_eq!(r["ok"], serde_json::Value::Bool(true));
-    assert!(run.stdout.contains("figures drawn"));
-
     path
 }
 
@@ -776,6 +874,78 @@ fn report_command_writes_the_page_and_prints_its_path() {
     let sha = laxity_host::dataset::sha256_hex(&std::fs::read(&mpath).unwrap());
     assert!(html.contains(&sha));
 
+    // A `laxity compare --json` result as an input: its Bland–Altman plots.
+    let mut files = Vec::new();
+    for (f, sc, sr) in [(30.0, 1.3, 1.0), (60.0, 0.7, 0.8)] {
+        for (name, scale) in [("clin", sc), ("ref", sr)] {
+            let p = work.join(format!("{name}{f}.json"));
+            let m = matrix(f, "intact", Side::Left, scale);
+            std::fs::write(&p, serde_json::to_vec_pretty(&m).unwrap()).unwrap();
+            files.push(p);
+        }
+    }
+    let cmp = Command::new(env!("CARGO_BIN_EXE_laxity"))
+        .args(["compare", "--json", "--pair"])
+        .args([&files[0], &files[1]])
+        .arg("--pair")
+        .args([&files[2], &files[3]])
+        .output()
+        .unwrap();
+    assert!(
+        cmp.status.success(),
+        "{}",
+        String::from_utf8_lossy(&cmp.stderr)
+    );
+    let cpath = work.join("agreement.json");
+    std::fs::write(&cpath, &cmp.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&cmp.stdout).unwrap();
+    let pooled: Vec<&serde_json::Value> = v["lines"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|l| !l["quantity"].as_str().unwrap().starts_with("C["))
+        .collect();
+    assert!(pooled.len() >= 9, "{v}");
+    let out = Command::new(env!("CARGO_BIN_EXE_laxity"))
+        .arg("report")
+        .args([&mpath, &cpath])
+        .arg("--out")
+        .arg(work.join("out3"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let p3 = PathBuf::from(String::from_utf8(out.stdout).unwrap().trim());
+    let (figs, _) = check_page(&work, &p3, &["matrix", "springs", "bland-altman"]);
+    let ba: Vec<&(String, String)> = figs
+        .iter()
+        .filter(|(id, _)| id.starts_with("ba-compare-0-"))
+        .collect();
+    assert_eq!(ba.len(), pooled.len(), "{figs:?}");
+    assert!(ba.iter().all(|(_, k)| k == "bland-altman"));
+    let html = std::fs::read_to_string(&p3).unwrap();
+    let sha = laxity_host::dataset::sha256_hex(&std::fs::read(&cpath).unwrap());
+    assert!(
+        html.contains(&sha),
+        "the comparison file is not in the provenance"
+    );
+    for f in &files {
+        let sha = laxity_host::dataset::sha256_hex(&std::fs::read(f).unwrap());
+        assert!(html.contains(&sha), "{} not in the provenance", f.display());
+    }
+    // Each pooled line's title and its n, as compare computed them.
+    for l in &pooled {
+        let title = format!(
+            "{}, {}",
+            l["quantity"].as_str().unwrap(),
+            l["case"].as_str().unwrap().replace('_', " ")
+        );
+        assert!(html.contains(&title), "{title}");
+    }
+
     // Bad input: one line naming the file, non-zero exit.
     let bad = work.join("bad.json");
     std::fs::write(&bad, "{\n\"compliance\": 3\n}").unwrap();
@@ -826,6 +996,108 @@ fn simulated_knees_report_renders_in_headless_chromium() {
         ],
     );
     let shot = work.join("sim.png");
+    chromium_run(
+        &path,
+        &work,
+        &[
+            format!("--screenshot={}", shot.display()),
+            "--window-size=1400,2400".into(),
+        ],
+    );
+    assert!(std::fs::read(&shot)
+        .unwrap()
+        .starts_with(b"\x89PNG\r\n\x1a\n"));
+}
+
+/// `laxity demo` writes the report into its output folder and prints its path;
+/// the page passes every page check in the browser, with one heatmap and one PAD
+/// figure per matrix file the demo wrote, each file named in the provenance with
+/// its SHA-256, and the cross-validation scatters of every group.
+#[test]
+fn demo_writes_the_report_and_prints_its_path() {
+    let work = scratch("demo");
+    let out_dir = work.join("demo-out");
+    let out = Command::new(env!("CARGO_BIN_EXE_laxity"))
+        .args(["demo", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let printed = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("report: "))
+        .unwrap_or_else(|| panic!("demo did not print the report path:\n{stdout}"));
+    let path = PathBuf::from(printed.trim());
+    assert_eq!(path, out_dir.join("report.html"));
+    let (figs, _) = check_page(&work, &path, &ALL_KINDS);
+    let html = std::fs::read_to_string(&path).unwrap();
+
+    // One heatmap and one spring figure per matrix file, each file in the provenance.
+    let mut files: Vec<PathBuf> = std::fs::read_dir(out_dir.join("matrices"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    assert!(!files.is_empty());
+    let count = |k: &str| figs.iter().filter(|(_, kind)| kind == k).count();
+    assert_eq!(count("matrix"), files.len());
+    assert_eq!(count("springs"), files.len());
+    for f in &files {
+        let sha = laxity_host::dataset::sha256_hex(&std::fs::read(f).unwrap());
+        assert!(html.contains(&sha), "{} not in the provenance", f.display());
+        assert!(html.contains(&f.display().to_string()));
+    }
+    // Cross-validation scatters (translations and rotations) of every group, and
+    // one Lachman plot and SSD chart per simulated flexion angle.
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).unwrap()).unwrap();
+    let groups = summary["rows"].as_array().unwrap().len();
+    assert_eq!(groups, files.len());
+    // One scatter per group and kind of DoF the demo's own validation scored, each
+    // showing the NRMSE the demo computed (the report re-validates independently).
+    let cv = figs.iter().filter(|(id, _)| id.starts_with("cv-")).count();
+    let mut scored = 0;
+    for r in summary["rows"].as_array().unwrap() {
+        for k in ["cv_nrmse_translations_pct", "cv_nrmse_rotations_pct"] {
+            if let Some(v) = r[k].as_f64() {
+                scored += 1;
+                let shown = format!("NRMSE {} %", report::svg::fmt_sig(v, 3));
+                assert!(
+                    html.contains(&shown),
+                    "{shown} ({k} of {r}) not in the page"
+                );
+            }
+        }
+    }
+    assert_eq!(cv, scored, "{figs:?}");
+    let mut angles: Vec<i64> = summary["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| (r["flexion_deg"].as_f64().unwrap() * 10.0).round() as i64)
+        .collect();
+    angles.sort();
+    angles.dedup();
+    for a in &angles {
+        assert!(
+            figs.iter()
+                .any(|(id, _)| *id == format!("curve-lachman-{a}")),
+            "no Lachman plot at {a}/10 deg"
+        );
+    }
+    assert_eq!(count("bars"), angles.len());
+    eprintln!(
+        "demo report: {} ({} bytes, {} figures)",
+        path.display(),
+        html.len(),
+        figs.len()
+    );
+    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report_demo.png");
     chromium_run(
         &path,
         &work,

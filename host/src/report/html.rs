@@ -140,7 +140,7 @@ impl Cell {
 /// runs, for the self-check to report.
 const ERROR_TRAP: &str = "window.__reportErrors=[];window.addEventListener('error',function(e){var t=e.target;window.__reportErrors.push(t&&t!==window&&t.tagName?'resource failed: '+t.tagName+' '+(t.src||t.href||''):'script error: '+e.message);},true);window.addEventListener('securitypolicyviolation',function(e){window.__reportErrors.push('blocked by policy: '+e.violatedDirective+' '+e.blockedURI);});";
 
-/// Counts the drawn shapes of every figure and writes the result into the page
+/// Counts the drawn shapes (and the dots of every `path.dots`) of every figure and writes the result into the page
 /// (`#selfcheck`, JSON in `data-result`), so a headless browser's DOM dump shows
 /// what was really rendered.
 const SELF_CHECK: &str = r#"(function(){
@@ -151,6 +151,7 @@ document.querySelectorAll('figure[data-fig]').forEach(function(f){
 var s=f.querySelector('svg');var q={id:f.id,kind:f.getAttribute('data-fig'),shapes:0,tags:{},w:0,h:0,bw:0,bh:0};
 if(s){q.shapes=s.querySelectorAll('line,polyline,polygon,rect,circle,path').length;
 ['line','polyline','polygon','rect','circle','path','text'].forEach(function(t){q.tags[t]=s.querySelectorAll(t).length;});
+q.dots=0;s.querySelectorAll('path.dots').forEach(function(p){q.dots+=((p.getAttribute('d')||'').match(/M/g)||[]).length;});
 var b=s.getBoundingClientRect();q.w=Math.round(b.width);q.h=Math.round(b.height);
 try{var bb=s.getBBox();q.bw=Math.round(bb.width);q.bh=Math.round(bb.height);}catch(e){}}
 r.figures.push(q);});

@@ -226,9 +226,55 @@ pub fn clinical_from_datasets(datasets: &[Dataset]) -> Vec<ClinicalNumbers> {
         };
         let reference = knees.first();
         let other = knees.get(1);
-        let att_r = reference.map(|(_, t)| lachman_att(t)).unwrap_or_default();
-        let att_o = other.map(|(_, t)| lachman_att(t)).unwrap_or_default();
+        // The numbers of `laxity clinical` (loading branch, relative to 0 N).
+        let nums =
+            |k: Option<&(&Dataset, &TestData)>| k.map(|(_, t)| crate::clinical::lachman_numbers(t));
+        let (num_r, num_o) = (nums(reference), nums(other));
+        let mut notes = Vec::new();
+        for (k, n) in [(reference, &num_r), (other, &num_o)] {
+            match (k, n) {
+                (Some((d, _)), Some(Ok(n))) => notes.push(format!(
+                    "{}: ATT from {}",
+                    knee_label(d, several),
+                    n.reference
+                )),
+                (Some((d, _)), Some(Err(e))) => notes.push(format!(
+                    "{}: no clinical numbers: {e}",
+                    knee_label(d, several)
+                )),
+                _ => {}
+            }
+        }
+        let ok = |n: &Option<Result<crate::clinical::LachmanNumbers>>| match n {
+            Some(Ok(n)) => Some(n.clone()),
+            _ => None,
+        };
+        let (num_r, num_o) = (ok(&num_r), ok(&num_o));
+        let att = |n: &Option<crate::clinical::LachmanNumbers>| -> Vec<Option<f64>> {
+            n.as_ref()
+                .map(|n| n.levels.iter().map(|l| l.att_mm).collect())
+                .unwrap_or_default()
+        };
+        let (att_r, att_o) = (att(&num_r), att(&num_o));
+        let mut extra = Vec::new();
+        if num_r.is_some() || num_o.is_some() {
+            let max = |n: &Option<crate::clinical::LachmanNumbers>| {
+                n.as_ref().map(|n| (n.att_at_max_mm, n.max_force_n))
+            };
+            let (mr, mo) = (max(&num_r), max(&num_o));
+            let f = |m: Option<(f64, f64)>| {
+                m.map(|m| format!("{} N", super::svg::fmt_short(m.1.round())))
+                    .unwrap_or_else(|| "–".into())
+            };
+            extra.push((
+                format!("ATT at the maximum force ({} / {})", f(mr), f(mo)),
+                mr.map(|m| m.0),
+                mo.map(|m| m.0),
+                "mm".to_string(),
+            ));
+        }
         out.push(ClinicalNumbers {
+            notes,
             flexion_deg: f10 as f64 / 10.0,
             reference_label: reference
                 .map(|(d, _)| knee_label(d, several))
@@ -245,7 +291,7 @@ pub fn clinical_from_datasets(datasets: &[Dataset]) -> Vec<ClinicalNumbers> {
                     att_other_mm: att_o.get(i).copied().flatten(),
                 })
                 .collect(),
-            extra: vec![],
+            extra,
         });
     }
     out
@@ -316,9 +362,252 @@ pub fn prediction_scatter(
     }
 }
 
+/// One Bland–Altman line of a `laxity compare --json` result.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct CompareLine {
+    /// What is compared (`translational block`, `screw spring pitch`, `C[AP,AP]`, ...).
+    pub quantity: String,
+    /// Tests the clinical matrices came from (`lachman`, `pivot_shift`, `both`, `all`).
+    pub case: String,
+    /// Unit of the values (internal units of `compare`).
+    pub unit: String,
+    /// The statistics and points, clinical − reference against the reference.
+    pub stats: BlandAltman,
+}
+
+/// A pair of matrix files a comparison was computed from.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct ComparePair {
+    /// Clinical-test matrix file.
+    pub clinical: String,
+    /// 6-DoF reference matrix file.
+    pub reference: String,
+    /// Case of the clinical matrix.
+    pub case: String,
+}
+
+/// The output of `laxity compare --json`.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct Comparison {
+    /// The compared pairs.
+    pub pairs: Vec<ComparePair>,
+    /// Bland–Altman lines.
+    pub lines: Vec<CompareLine>,
+}
+
+/// Whether a JSON document is a `laxity compare --json` result (it has `lines`
+/// and `pairs`) rather than a matrix file.
+pub fn is_comparison(v: &serde_json::Value) -> bool {
+    v.get("lines").is_some_and(|l| l.is_array()) && v.get("pairs").is_some_and(|p| p.is_array())
+}
+
+/// Display unit and factor for a unit of `compare` (rotations in deg, moments in N·m).
+fn compare_display_unit(unit: &str) -> (String, f64) {
+    match unit {
+        "rad/(N·mm)" => ("deg/(N·m)".into(), rad_to_deg(1.0) / nmm_to_nm(1.0)),
+        "mm/rad" => ("mm/deg".into(), 1.0 / rad_to_deg(1.0)),
+        u => (u.to_string(), 1.0),
+    }
+}
+
+/// Bland–Altman plots of a comparison: every pooled quantity (sub-blocks and PAD
+/// elements; the single-pair per-term lines are left to its table), in display units.
+pub fn comparison_plots(c: &Comparison, id: &str, file: &str) -> Vec<(BlandAltmanPlot, String)> {
+    c.lines
+        .iter()
+        .filter(|l| !l.quantity.starts_with("C[") && !l.stats.points.is_empty())
+        .enumerate()
+        .map(|(k, l)| {
+            let (unit, f) = compare_display_unit(&l.unit);
+            let b = &l.stats;
+            let unit_s = if unit == "1" { String::new() } else { format!(" ({unit})") };
+            (
+                BlandAltmanPlot {
+                    id: format!("{id}-{k}"),
+                    title: format!("{}, {}", l.quantity, l.case.replace('_', " ")),
+                    x_label: format!("6-DoF reference{unit_s}"),
+                    y_label: format!("clinical − reference{unit_s}"),
+                    points: b.points.iter().map(|&(x, y)| (x * f, y * f)).collect(),
+                    bias: (b.median_bias * f, "median".into()),
+                    band: Some((b.p40 * f, b.p60 * f, "40th–60th pct".into())),
+                    limits: (b.loa_low * f, b.loa_high * f, "2.5th/97.5th pct".into()),
+                },
+                format!(
+                    "{} values of {} pair(s), case {}, from {file}; mean ± 1.96 SD: {} to {}{unit_s}",
+                    b.n,
+                    c.pairs.len(),
+                    l.case,
+                    super::svg::fmt_sig(b.mean_minus_196sd * f, 3),
+                    super::svg::fmt_sig(b.mean_plus_196sd * f, 3),
+                ),
+            )
+        })
+        .collect()
+}
+
+/// Held-out `(measured, predicted)` displacement pairs per DoF (internal units:
+/// mm, rad) of leave-k-out cross-validation, folded exactly as
+/// [`crate::validate::cross_validate`] folds (sample `n` is held out in fold
+/// `n mod k`; position-control tests only when there are any), so the scatter
+/// shows the very predictions the validation table summarises.
+pub fn cv_pairs(
+    tests: &[crate::preprocess::Processed],
+    opts: &crate::fit::FitOptions,
+    k: usize,
+) -> Result<[Vec<(f64, f64)>; 6]> {
+    if k < 2 {
+        return Err(Error::new("cross-validation needs k >= 2 folds"));
+    }
+    let used: Vec<&crate::preprocess::Processed> = if tests.iter().any(|t| !t.kind.is_clinical()) {
+        tests.iter().filter(|t| !t.kind.is_clinical()).collect()
+    } else {
+        tests.iter().collect()
+    };
+    let mut out: [Vec<(f64, f64)>; 6] = Default::default();
+    for fold in 0..k {
+        let train: Vec<crate::preprocess::Processed> = used
+            .iter()
+            .map(|t| {
+                let idx: Vec<usize> = (0..t.load.len()).filter(|n| n % k != fold).collect();
+                crate::preprocess::Processed {
+                    load: idx.iter().map(|&n| t.load[n]).collect(),
+                    displacement: idx.iter().map(|&n| t.displacement[n]).collect(),
+                    ..(*t).clone()
+                }
+            })
+            .collect();
+        let fit = crate::fit::fit_processed(&train, opts)
+            .map_err(|e| e.context(format!("fold {}", fold + 1)))?;
+        let c = &fit.compliance;
+        for t in &used {
+            for n in (0..t.load.len()).filter(|n| n % k == fold) {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let p: f64 = (0..6).map(|j| c[i][j] * t.load[n][j]).sum();
+                    o.push((t.displacement[n][i], p));
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The two cross-validation scatters of a group (translations pooled in mm,
+/// rotations pooled in deg), over the DoFs the validation scored (those with an
+/// NRMSE), titled and captioned with the validation's own mean NRMSE.
+pub fn cv_scatters(
+    pairs: &[Vec<(f64, f64)>; 6],
+    cv: &crate::validate::CvResult,
+    id: &str,
+    knee: &str,
+) -> Vec<(ScatterPlot, String)> {
+    let mut out = Vec::new();
+    for (rot, name, unit, mean) in [
+        (false, "translations", "mm", cv.mean_nrmse_translations_pct),
+        (true, "rotations", "deg", cv.mean_nrmse_rotations_pct),
+    ] {
+        let dofs: Vec<Axis> = Axis::ALL
+            .into_iter()
+            .filter(|a| a.is_translation() != rot && cv.nrmse_pct[a.index()].is_some())
+            .collect();
+        if dofs.is_empty() {
+            continue;
+        }
+        let points: Vec<(f64, f64)> = dofs
+            .iter()
+            .flat_map(|a| pairs[a.index()].iter())
+            .map(|&(m, p)| {
+                if rot {
+                    (rad_to_deg(m), rad_to_deg(p))
+                } else {
+                    (m, p)
+                }
+            })
+            .collect();
+        let per_dof: Vec<String> = dofs
+            .iter()
+            .map(|a| format!("{a} {:.1} %", cv.nrmse_pct[a.index()].unwrap_or(f64::NAN)))
+            .collect();
+        out.push((
+            ScatterPlot {
+                id: format!("{id}-{}", if rot { "rot" } else { "tr" }),
+                title: format!("Cross-validation, {name}: {knee}"),
+                x_label: format!("measured {name} ({unit})"),
+                y_label: format!("held-out prediction ({unit})"),
+                points,
+                nrmse_percent: mean,
+            },
+            format!(
+                "leave-{}-out: every sample predicted by a matrix fitted without it; {}; NRMSE shown is the mean over these DoFs (per DoF: {})",
+                cv.k,
+                dofs.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(", "),
+                per_dof.join(", ")
+            ),
+        ));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The scatters show the very held-out predictions `validate` scored: their
+    /// per-DoF NRMSE and pooled regressions, recomputed from the plotted pairs,
+    /// equal the validation's own numbers; rotations are plotted in degrees.
+    #[test]
+    fn cv_scatters_show_the_validated_predictions() {
+        let cfg = crate::simulate::SimConfig {
+            conditions: vec!["acl_deficient".into()],
+            flexion_deg: vec![30.0],
+            ..Default::default()
+        };
+        let ds = crate::simulate::run(&cfg).unwrap();
+        let tests = &ds[0].tests;
+        let opts = crate::fit::FitOptions::default();
+        let v = crate::validate::validate_group(tests, &opts, 5).unwrap();
+        let (kept, _) = crate::preprocess::preprocess_group(tests, &opts.preprocess);
+        let pairs = cv_pairs(&kept, &opts, 5).unwrap();
+        let mut scored = [false; 6];
+        for a in Axis::ALL {
+            let (m, p): (Vec<f64>, Vec<f64>) = pairs[a.index()].iter().copied().unzip();
+            assert!(!m.is_empty());
+            if let Some(n) = v.cv.nrmse_pct[a.index()] {
+                scored[a.index()] = true;
+                let mine = crate::validate::nrmse(&p, &m).unwrap();
+                assert!(
+                    (mine - n).abs() <= 1e-9 * n.abs().max(1.0),
+                    "{a}: {mine} vs {n}"
+                );
+            }
+        }
+        let plots = cv_scatters(&pairs, &v.cv, "cv", "knee");
+        let want = [v.cv.translations, v.cv.rotations];
+        assert_eq!(plots.len(), want.iter().flatten().count());
+        for (p, _) in &plots {
+            let rot = p.id.ends_with("-rot");
+            let a = want[rot as usize].unwrap();
+            let fit = super::super::plots::line_fit(&p.points).unwrap();
+            // Slope and r do not depend on the unit; the intercept scales rad → deg.
+            assert!(
+                (fit.slope - a.slope).abs() < 1e-9,
+                "{} {}",
+                fit.slope,
+                a.slope
+            );
+            assert!((fit.r - a.r).abs() < 1e-9);
+            let k = if rot { rad_to_deg(1.0) } else { 1.0 };
+            assert!((fit.intercept - a.intercept * k).abs() < 1e-9 * k.max(1.0));
+            assert_eq!(p.points.len(), a.n);
+            let mean = if rot {
+                v.cv.mean_nrmse_rotations_pct
+            } else {
+                v.cv.mean_nrmse_translations_pct
+            };
+            assert_eq!(p.nrmse_percent, mean);
+            assert!(p.y_label.contains(if rot { "(deg)" } else { "(mm)" }));
+        }
+        assert!(scored.iter().any(|s| *s));
+    }
 
     #[test]
     fn nrmse_of_hand_data() {

@@ -64,8 +64,11 @@ pub struct ClinicalNumbers {
     pub other_label: String,
     /// ATT per force level.
     pub levels: Vec<ClinicalLevel>,
-    /// Extra rows (rotation at a stated torque ...): name, reference, other, unit.
+    /// Extra rows (ATT at the maximum force, rotation at a stated torque ...):
+    /// name, reference, other, unit.
     pub extra: Vec<(String, Option<f64>, Option<f64>, String)>,
+    /// How each knee's numbers were read (the 0 N reference), or why they are missing.
+    pub notes: Vec<String>,
 }
 
 impl ClinicalNumbers {
@@ -245,7 +248,9 @@ pub fn build_page(d: &ReportData) -> Page {
                 "literature reference (not a diagnosis)".into(),
             ],
             rows,
-            notes: vec![format!("SSD = {} − {}.", c.other_label, c.reference_label)],
+            notes: std::iter::once(format!("SSD = {} − {}.", c.other_label, c.reference_label))
+                .chain(c.notes.iter().cloned())
+                .collect(),
         }));
         let bars = BarPlot {
             id: format!("ssd-{k}"),
@@ -433,7 +438,7 @@ pub fn build_page(d: &ReportData) -> Page {
                         Cell::text(&p.role),
                         Cell::code(&p.path),
                         if p.sha256.is_empty() {
-                            Cell::muted("in memory")
+                            Cell::muted("no file hash")
                         } else {
                             Cell::code(&p.sha256)
                         },
@@ -492,10 +497,15 @@ fn spring_table(f: &SpringFigure) -> Table {
     }
 }
 
+/// Where [`write`] puts the page of output folder `dir`.
+pub fn page_path(dir: &Path) -> PathBuf {
+    dir.join("report.html")
+}
+
 /// The page written to `DIR/report.html`; returns the path.
 pub fn write(dir: &Path, data: &ReportData) -> Result<PathBuf> {
     std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
-    let path = dir.join("report.html");
+    let path = page_path(dir);
     let html = html::render(&build_page(data));
     std::fs::write(&path, html).map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
     Ok(path)
@@ -586,29 +596,40 @@ pub fn load_curves(datasets: &[Dataset]) -> Vec<CurvePlot> {
         p.dedup();
         p.len() > 1
     };
-    // Keys in first-seen order: clinical tests first, then single-DoF.
+    // Both directions of a single-DoF test share one plot (they meet at the origin).
+    let plot_kind = |k: TestKind| match k {
+        TestKind::SingleDof { axis, .. } => TestKind::SingleDof {
+            axis,
+            direction: laxity_shared::units::Direction::Positive,
+        },
+        k => k,
+    };
+    let f10 = |t: &TestData| (t.flexion_deg * 10.0).round() as i64;
     let mut keys: Vec<(TestKind, i64)> = Vec::new();
     for d in datasets {
         for t in &d.tests {
-            let k = (t.kind, (t.flexion_deg * 10.0).round() as i64);
+            let k = (plot_kind(t.kind), f10(t));
             if !keys.contains(&k) {
                 keys.push(k);
             }
         }
     }
-    keys.sort_by_key(|(k, f)| (!k.is_clinical(), *f, *k));
+    // Clinical tests first, then the axes in conventions order, each by flexion.
+    keys.sort_by_key(|(k, f)| (!k.is_clinical(), *k, *f));
     keys.into_iter()
-        .map(|(kind, f10)| {
+        .map(|(kind, fl)| {
             let axis = curve_axis(kind);
-            let flex = f10 as f64 / 10.0;
+            let flex = fl as f64 / 10.0;
             let mut series = Vec::new();
-            for d in datasets {
-                for (n, t) in d
+            for (di, d) in datasets.iter().enumerate() {
+                let mut seen: Vec<TestKind> = Vec::new();
+                for t in d
                     .tests
                     .iter()
-                    .filter(|t| t.kind == kind && (t.flexion_deg * 10.0).round() as i64 == f10)
-                    .enumerate()
+                    .filter(|t| plot_kind(t.kind) == kind && f10(t) == fl)
                 {
+                    let n = seen.iter().filter(|k| **k == t.kind).count();
+                    seen.push(t.kind);
                     let mut label = knee_label(d, several_subjects);
                     if n > 0 {
                         label.push_str(&format!(" (repeat {})", n + 1));
@@ -617,6 +638,7 @@ pub fn load_curves(datasets: &[Dataset]) -> Vec<CurvePlot> {
                         label,
                         points: curve_points(t, axis),
                         dashed: n > 0,
+                        color: di,
                     });
                 }
             }
@@ -625,9 +647,16 @@ pub fn load_curves(datasets: &[Dataset]) -> Vec<CurvePlot> {
             } else {
                 "moment"
             };
+            let (id, name) = match kind {
+                TestKind::SingleDof { axis, .. } => (
+                    axis.name().to_ascii_lowercase(),
+                    format!("{axis}+ and {axis}−"),
+                ),
+                k => (slug(k.label().as_str()), kind_name(k)),
+            };
             CurvePlot {
-                id: format!("curve-{}-{}", slug(kind.label().as_str()), f10),
-                title: format!("{} at {}° flexion", kind_name(kind), fmt_short(flex)),
+                id: format!("curve-{id}-{fl}"),
+                title: format!("{name} at {}° flexion", fmt_short(flex)),
                 x_label: format!("{} {load_name} ({})", axis, axis.display_load_unit()),
                 y_label: format!(
                     "{} {} ({})",
@@ -917,6 +946,7 @@ pub fn from_inputs(
     let opts = crate::fit::FitOptions::default();
     let mut matrices: Vec<(Option<Source>, MatrixRecord)> = matrices.to_vec();
     let mut validations = Vec::new();
+    let mut cv_plots = Vec::new();
     let mut notes = Vec::new();
     for ds in datasets {
         let mut flex: Vec<i64> = ds
@@ -949,6 +979,20 @@ pub fn from_inputs(
                             None,
                             v.fit.to_record(&ds.subject, ds.sources.clone(), params),
                         ));
+                    }
+                    // The held-out predictions behind the table's NRMSE, as scatters.
+                    let (kept, _) = crate::preprocess::preprocess_group(&tests, &opts.preprocess);
+                    match inputs::cv_pairs(&kept, &opts, v.cv.k) {
+                        Ok(pairs) => cv_plots.extend(inputs::cv_scatters(
+                            &pairs,
+                            &v.cv,
+                            &format!("cv-{}", validations.len()),
+                            &format!("{}, {}°", knee_label(ds, true), fmt_short(v.flexion_deg)),
+                        )),
+                        Err(e) => notes.push(format!(
+                            "{} at {f}°: no cross-validation scatter: {e}",
+                            knee_label(ds, true)
+                        )),
                     }
                     validations.push((knee_label(ds, true), v));
                 }
@@ -1019,6 +1063,7 @@ pub fn from_inputs(
     if !validations.is_empty() {
         d.cv_table = Some(cv_table(&validations));
     }
+    d.cross_validation.extend(cv_plots);
     if !notes.is_empty() {
         d.missing_reasons
             .push(("validation".into(), notes.join("; ")));
@@ -1094,10 +1139,71 @@ pub fn from_inputs(
     d
 }
 
+/// Adds a `laxity compare --json` result: its Bland–Altman plots, and the file
+/// and the matrix files it names in the provenance.
+pub fn add_comparison(d: &mut ReportData, src: &Source, c: &inputs::Comparison, id: &str) {
+    d.bland_altman
+        .extend(inputs::comparison_plots(c, id, &src.path));
+    d.provenance.push(source_entry(
+        "comparison (laxity compare --json)",
+        src,
+        &format!(
+            "{} pair(s); difference = clinical − 6-DoF reference",
+            c.pairs.len()
+        ),
+    ));
+    for p in &c.pairs {
+        for (role, f) in [("clinical", &p.clinical), ("reference", &p.reference)] {
+            // Hashed when the file is still where the comparison found it.
+            let sha = std::fs::read(f)
+                .map(|b| crate::dataset::sha256_hex(&b))
+                .unwrap_or_default();
+            let e = ProvenanceEntry {
+                role: format!("{role} matrix of the comparison"),
+                path: f.clone(),
+                sha256: sha,
+                detail: format!("case {}", p.case),
+            };
+            if !d.provenance.contains(&e) {
+                d.provenance.push(e);
+            }
+        }
+    }
+}
+
+/// A matrix file of `laxity fit` with its provenance entry (path and SHA-256).
+pub fn read_matrix_file(path: &Path) -> Result<(Option<Source>, MatrixRecord)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let rec: MatrixRecord = serde_json::from_slice(&bytes)
+        .map_err(|e| Error::line(path, e.line(), format!("not a matrix file: {e}")))?;
+    Ok((Some(Source::of_file(path, &bytes)), rec))
+}
+
+/// The report of `laxity demo`: the simulated datasets and the matrix files the
+/// demo wrote (read back, so the provenance names each with its SHA-256), as
+/// `laxity report` would build it; written to [`page_path`]`(out)`.
+pub fn write_demo(out: &Path, datasets: &[Dataset], matrix_files: &[PathBuf]) -> Result<PathBuf> {
+    let matrices = matrix_files
+        .iter()
+        .map(|p| read_matrix_file(p))
+        .collect::<Result<Vec<_>>>()?;
+    let mut data = from_inputs(datasets, &matrices);
+    data.title = "Knee laxity report: laxity demo (simulated knees)".into();
+    data.summary.insert(
+        0,
+        (
+            "inputs".into(),
+            "virtual specimens simulated by `laxity demo` (not measurements of a person)".into(),
+        ),
+    );
+    write(out, &data)
+}
+
 const REPORT_USAGE: &str =
     "usage: laxity report INPUT... --out DIR [--subject NAME] [--side left|right] [--condition C]
 
-INPUT: session files (*.lxs), plain CSV files (*.csv) and matrix files (*.json, from `laxity fit`).
+INPUT: session files (*.lxs), plain CSV files (*.csv), matrix files (*.json, from `laxity fit` or
+`laxity personalise`) and comparisons (*.json, from `laxity compare --json`).
 A plain CSV carries no subject: --subject, --side and --condition apply to the CSV files after them.
 Writes DIR/report.html (one self-contained page) and prints its path.";
 
@@ -1109,6 +1215,7 @@ pub fn cmd_report(mut p: lexopt::Parser) -> Result<()> {
     let mut datasets = Vec::new();
     let mut matrices = Vec::new();
     let mut details: Vec<(String, String)> = Vec::new();
+    let mut comparisons: Vec<(Source, inputs::Comparison)> = Vec::new();
     let mut any = false;
     while let Some(arg) = p.next()? {
         match arg {
@@ -1138,10 +1245,19 @@ pub fn cmd_report(mut p: lexopt::Parser) -> Result<()> {
                     "json" => {
                         let bytes = std::fs::read(&path)
                             .map_err(|e| Error::file(&path, format!("cannot read: {e}")))?;
-                        let rec: MatrixRecord = serde_json::from_slice(&bytes).map_err(|e| {
-                            Error::line(&path, e.line(), format!("not a matrix file: {e}"))
-                        })?;
-                        matrices.push((Some(Source::of_file(&path, &bytes)), rec));
+                        let v: serde_json::Value = serde_json::from_slice(&bytes)
+                            .map_err(|e| Error::line(&path, e.line(), format!("not JSON: {e}")))?;
+                        if inputs::is_comparison(&v) {
+                            let c: inputs::Comparison = serde_json::from_value(v).map_err(|e| {
+                                Error::file(
+                                    &path,
+                                    format!("not a `laxity compare --json` result: {e}"),
+                                )
+                            })?;
+                            comparisons.push((Source::of_file(&path, &bytes), c));
+                        } else {
+                            matrices.push(read_matrix_file(&path)?);
+                        }
                     }
                     "csv" => datasets.push(inputs::load_csv(&path, subject.clone())?),
                     "lxs" => {
@@ -1165,6 +1281,9 @@ pub fn cmd_report(mut p: lexopt::Parser) -> Result<()> {
         return Err(Error::new("report: give at least one INPUT file"));
     }
     let mut data = from_inputs(&datasets, &matrices);
+    for (k, (src, c)) in comparisons.iter().enumerate() {
+        add_comparison(&mut data, src, c, &format!("ba-compare-{k}"));
+    }
     for e in &mut data.provenance {
         if let Some((_, d)) = details.iter().find(|(p, _)| *p == e.path) {
             e.detail = format!("{}; {d}", e.detail);
@@ -1222,6 +1341,7 @@ mod tests {
                 },
             ],
             extra: vec![],
+            notes: vec![],
         };
         assert_eq!(c.ssd(), vec![Some(3.5), Some(4.5), None]);
         assert_eq!(c.compliance_index(), (Some(1.0), Some(2.0)));

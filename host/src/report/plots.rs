@@ -15,8 +15,10 @@ pub struct Series {
     pub label: String,
     /// Points, in drawing order.
     pub points: Vec<(f64, f64)>,
-    /// Draw dashed (e.g. the contralateral knee, or a prediction).
+    /// Draw dashed (e.g. a repeat, or a prediction).
     pub dashed: bool,
+    /// Colour index into the palette: the same knee keeps its colour across series.
+    pub color: usize,
 }
 
 /// A labelled reference value drawn as a line across a plot.
@@ -216,6 +218,13 @@ pub fn first_crossing(points: &[(f64, f64)], at: f64) -> Option<f64> {
     })
 }
 
+/// Most points drawn per load–displacement curve (a 472 px wide frame: about
+/// three per pixel column); the ring marks use every point.
+pub const CURVE_POINTS: usize = 1500;
+
+/// Most points drawn per scatter or Bland–Altman plot; statistics use every point.
+pub const SCATTER_POINTS: usize = 2500;
+
 /// At most `max` points, evenly strided (for drawing; statistics use all points).
 pub fn thin(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
     if points.len() <= max || max == 0 {
@@ -259,8 +268,16 @@ fn no_data(svg: &mut Svg, f: &Frame) {
     );
 }
 
-/// Legend box in the top-left corner of the frame.
-fn legend(svg: &mut Svg, f: &Frame, items: &[(String, &str, bool, bool)]) {
+/// Legend box in the corner of the frame that covers the fewest data points
+/// (`pts` in pixels); identical entries are shown once.
+fn legend(svg: &mut Svg, f: &Frame, items: &[(String, &str, bool, bool)], pts: &[(f64, f64)]) {
+    let mut uniq: Vec<(String, &str, bool, bool)> = Vec::new();
+    for it in items {
+        if !uniq.contains(it) {
+            uniq.push(it.clone());
+        }
+    }
+    let items = &uniq[..];
     if items.is_empty() {
         return;
     }
@@ -271,7 +288,25 @@ fn legend(svg: &mut Svg, f: &Frame, items: &[(String, &str, bool, bool)]) {
         .unwrap_or(0);
     let w = 34.0 + longest as f64 * 6.6;
     let h = 8.0 + items.len() as f64 * 17.0;
-    let (x, y) = (f.left + 8.0, f.top + 8.0);
+    let corners = [
+        (f.left + 8.0, f.top + 8.0),
+        (f.left + f.w - 8.0 - w, f.top + 8.0),
+        (f.left + 8.0, f.top + f.h - 8.0 - h),
+        (f.left + f.w - 8.0 - w, f.top + f.h - 8.0 - h),
+    ];
+    let covered = |(x, y): (f64, f64)| {
+        pts.iter()
+            .filter(|p| {
+                p.0 >= x - 4.0 && p.0 <= x + w + 4.0 && p.1 >= y - 4.0 && p.1 <= y + h + 4.0
+            })
+            .count()
+    };
+    // Fewest covered points; ties keep the earlier corner (top-left first).
+    let (x, y) = corners
+        .iter()
+        .copied()
+        .min_by_key(|c| covered(*c))
+        .unwrap_or(corners[0]);
     svg.rect(
         x,
         y,
@@ -347,12 +382,14 @@ pub fn curves(p: &CurvePlot) -> String {
         );
     }
     let mut items = Vec::new();
-    for (i, s) in p.series.iter().enumerate() {
-        let color = PALETTE[i % PALETTE.len()];
-        let pts: Vec<(f64, f64)> = thin(&s.points, 4000)
+    let mut all_px = Vec::new();
+    for s in &p.series {
+        let color = PALETTE[s.color % PALETTE.len()];
+        let pts: Vec<(f64, f64)> = thin(&s.points, CURVE_POINTS)
             .iter()
             .map(|&(x, y)| f.at(x, y))
             .collect();
+        all_px.extend(pts.iter().copied());
         let st = Style::stroke(color, 2.0);
         svg.polyline(&pts, if s.dashed { st.dashed("6 4") } else { st });
         for m in &p.x_marks {
@@ -368,7 +405,7 @@ pub fn curves(p: &CurvePlot) -> String {
         }
         items.push((s.label.clone(), color, s.dashed, false));
     }
-    legend(&mut svg, &f, &items);
+    legend(&mut svg, &f, &items, &all_px);
     svg.finish()
 }
 
@@ -617,15 +654,11 @@ pub fn scatter(p: &ScatterPlot) -> String {
     let (x0, y0) = f.at(a, a);
     let (x1, y1) = f.at(b, b);
     svg.line(x0, y0, x1, y1, Style::stroke("#8c959f", 1.2).dashed("5 4"));
-    for &(x, y) in &thin(&p.points, 2500) {
-        let (px, py) = f.at(x, y);
-        svg.circle(
-            px,
-            py,
-            2.2,
-            Style::fill(PALETTE[0]).with_fill(PALETTE[0], 0.45),
-        );
-    }
+    let px: Vec<(f64, f64)> = thin(&p.points, SCATTER_POINTS)
+        .iter()
+        .map(|&(x, y)| f.at(x, y))
+        .collect();
+    svg.dots(&px, 2.2, PALETTE[0], 0.5);
     let fit = line_fit(&p.points);
     let mut items = vec![
         ("predicted = measured".to_string(), "#8c959f", true, false),
@@ -671,7 +704,8 @@ pub fn scatter(p: &ScatterPlot) -> String {
             false,
         ));
     }
-    legend(&mut svg, &f, &items);
+    let px: Vec<(f64, f64)> = p.points.iter().map(|&(x, y)| f.at(x, y)).collect();
+    legend(&mut svg, &f, &items, &px);
     // Statistics box, bottom right.
     let mut lines = Vec::new();
     if let Some(n) = p.nrmse_percent {
@@ -750,10 +784,11 @@ pub fn bland_altman(p: &BlandAltmanPlot) -> String {
             0.0,
         );
     }
-    for &(x, y) in &thin(&p.points, 2500) {
-        let (px, py) = f.at(x, y);
-        svg.circle(px, py, 2.6, Style::fill(INK).with_fill(INK, 0.55));
-    }
+    let px: Vec<(f64, f64)> = thin(&p.points, SCATTER_POINTS)
+        .iter()
+        .map(|&(x, y)| f.at(x, y))
+        .collect();
+    svg.dots(&px, 2.6, INK, 0.55);
     svg.finish()
 }
 
@@ -792,7 +827,7 @@ pub fn bars(p: &BarPlot) -> String {
                 svg.text(
                     cx,
                     ty,
-                    &fmt_sig(*v, 2),
+                    &minus(format!("{v:.1}")),
                     Anchor::Middle,
                     11.0,
                     INK,

@@ -429,6 +429,29 @@ impl Svg {
         );
     }
 
+    /// Round dots of radius `r` at the points, as one `<path class="dots">` of
+    /// zero-length round-capped segments: one subpath (`M x y h0`, about 14 bytes)
+    /// per point instead of one `<circle>` element (about 85 bytes) per point.
+    /// Non-finite points are skipped.
+    pub fn dots(&mut self, points: &[(f64, f64)], r: f64, color: &str, opacity: f64) {
+        let mut d = String::with_capacity(points.len() * 14);
+        for &(x, y) in points {
+            if x.is_finite() && y.is_finite() {
+                let _ = write!(d, "M{} {}h0", num(x), num(y));
+            }
+        }
+        if d.is_empty() {
+            return;
+        }
+        let _ = write!(
+            self.buf,
+            r#"<path class="dots" d="{d}" fill="none" stroke="{}" stroke-opacity="{}" stroke-width="{}" stroke-linecap="round"/>"#,
+            escape(color),
+            num(opacity),
+            num(2.0 * r)
+        );
+    }
+
     /// A circle.
     pub fn circle(&mut self, cx: f64, cy: f64, r: f64, style: Style) {
         if ![cx, cy, r].iter().all(|v| v.is_finite()) {
@@ -716,6 +739,32 @@ mod tests {
         let out = s.finish();
         assert_eq!(out.matches("<polyline").count(), 2);
         assert!(!out.contains("NaN"));
+    }
+
+    #[test]
+    fn dots_draw_one_subpath_per_finite_point() {
+        let mut s = Svg::new(10.0, 10.0, "t");
+        s.dots(
+            &[
+                (1.0, 2.0),
+                (f64::INFINITY, 0.0),
+                (3.25, 4.0),
+                (5.0, f64::NAN),
+            ],
+            2.0,
+            "#123456",
+            0.5,
+        );
+        s.dots(&[(f64::NAN, 1.0)], 2.0, "#000", 1.0);
+        let out = s.finish();
+        // Only the first call draws (the second has no finite point).
+        assert_eq!(out.matches("<path class=\"dots\"").count(), 1);
+        let d = &out[out.find(" d=\"").unwrap() + 4..];
+        let d = &d[..d.find('"').unwrap()];
+        assert_eq!(d.matches('M').count(), 2, "{d}");
+        assert!(d.starts_with("M1 2h0M3.2"), "{d}");
+        assert!(out.contains("stroke-width=\"4\"") && out.contains("stroke-linecap=\"round\""));
+        assert!(!out.contains("NaN") && !out.contains("inf"));
     }
 
     proptest! {
