@@ -493,6 +493,7 @@ fn report_data() -> ReportData {
                 compliance_unit: "mm/N".into(),
             },
         ],
+        omitted: vec![],
     });
     d
 }

@@ -140,8 +140,16 @@ pub fn spring_figure(
         return None;
     }
     let mut springs = Vec::new();
+    let mut omitted = Vec::new();
     for (k, s) in pad.screw.iter().enumerate() {
-        let Some(p) = s.position_mm else { continue };
+        let Some(p) = s.position_mm else {
+            omitted.push(format!(
+                "R{}: compliance {} deg/(N·m), no axis position (rigid or not identified)",
+                k + 1,
+                super::svg::fmt_sig(rad_to_deg(s.value) / nmm_to_nm(1.0), 3)
+            ));
+            continue;
+        };
         springs.push(SpringLine {
             label: format!("R{}{}", k + 1, if s.unique { "" } else { "*" }),
             rotational: true,
@@ -155,6 +163,11 @@ pub fn spring_figure(
     }
     for (k, s) in pad.plain.iter().enumerate() {
         if !(s.value > 0.0) {
+            omitted.push(format!(
+                "T{}: compliance {} mm/N (rigid or not identified)",
+                k + 1,
+                super::svg::fmt_sig(s.value, 3)
+            ));
             continue;
         }
         springs.push(SpringLine {
@@ -172,6 +185,7 @@ pub fn spring_figure(
         title: title.into(),
         side,
         springs,
+        omitted,
     })
 }
 
@@ -607,6 +621,38 @@ mod tests {
             assert!(p.y_label.contains(if rot { "(deg)" } else { "(mm)" }));
         }
         assert!(scored.iter().any(|s| *s));
+    }
+
+    /// A spring the decomposition could not place is listed as not drawn, never
+    /// dropped silently: every one of the six springs is either drawn or listed.
+    #[test]
+    fn springs_without_an_axis_are_listed_as_not_drawn() {
+        // Diagonal compliance with a rigid FE rotation (rank 5).
+        let mut c = [[0.0; 6]; 6];
+        for (i, v) in [0.05, 0.01, 0.02, 0.0, 4e-5, 6e-5].into_iter().enumerate() {
+            c[i][i] = v;
+        }
+        let pad = crate::decompose::decompose_compliance(
+            &crate::spd::from_array(&c),
+            crate::decompose::DEFAULT_GAP_THRESHOLD,
+        )
+        .unwrap();
+        let f = spring_figure(&pad, "p", "t", None).unwrap();
+        assert_eq!(f.springs.len() + f.omitted.len(), 6, "{f:?}");
+        assert_eq!(f.omitted.len(), 1, "{:?}", f.omitted);
+        assert!(f.omitted[0].starts_with('R'), "{:?}", f.omitted);
+        // Drawn compliances in display units: 4e-5 rad/(N·mm) = 2.29 deg/(N·m).
+        let r: Vec<f64> = f
+            .springs
+            .iter()
+            .filter(|s| s.rotational)
+            .map(|s| s.compliance)
+            .collect();
+        assert!(
+            r.iter()
+                .any(|v| (v - 4e-5 * 180.0 / std::f64::consts::PI * 1000.0).abs() < 1e-9),
+            "{r:?}"
+        );
     }
 
     #[test]

@@ -179,7 +179,7 @@ pub fn build_page(d: &ReportData) -> Page {
         id: "clinical".into(),
         title: "Clinical numbers".into(),
         intro: vec![
-            "Anterior tibial translation (ATT) of the Lachman test at the KT-1000 force cues, relative to the start of each test, and the side-to-side difference (SSD). Literature thresholds are listed as references beside the numbers; they are not a diagnosis.".into(),
+            "Anterior tibial translation (ATT) of the Lachman test at the KT-1000 force cues, read as `laxity clinical` reads it: on the loading branch, relative to the A-P translation at 0 N (each table's notes say where), and the side-to-side difference (SSD). Levels a test never reached are not extrapolated. Literature thresholds are listed as references beside the numbers; they are not a diagnosis.".into(),
         ],
         ..Default::default()
     };
@@ -397,8 +397,18 @@ pub fn build_page(d: &ReportData) -> Page {
         ..Default::default()
     };
     for f in &d.springs {
-        s.blocks
-            .push(figure(&f.id, "springs", &f.title, "", plots::springs(f)));
+        let caption = if f.omitted.is_empty() {
+            String::new()
+        } else {
+            format!("Not drawn: {}", f.omitted.join("; "))
+        };
+        s.blocks.push(figure(
+            &f.id,
+            "springs",
+            &f.title,
+            &caption,
+            plots::springs(f),
+        ));
         s.blocks.push(Block::Table(spring_table(f)));
     }
     if d.springs.is_empty() {

@@ -138,6 +138,8 @@ pub struct SpringFigure {
     pub side: Option<laxity_shared::units::Side>,
     /// The springs.
     pub springs: Vec<SpringLine>,
+    /// Springs of the decomposition not drawn, with why (`"R3: zero compliance"`).
+    pub omitted: Vec<String>,
 }
 
 /// Vertical bars per category with a reference line (the SSD chart).
