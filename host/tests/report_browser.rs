@@ -1046,8 +1046,36 @@ fn demo_writes_the_report_and_prints_its_path() {
     files.sort();
     assert!(!files.is_empty());
     let count = |k: &str| figs.iter().filter(|(_, kind)| kind == k).count();
-    assert_eq!(count("matrix"), files.len());
-    assert_eq!(count("springs"), files.len());
+    let block = |id: &str| -> &str {
+        let a = html.find(&format!("<figure id=\"{id}\"")).unwrap();
+        &html[a..a + html[a..].find("</figure>").unwrap()]
+    };
+    // Heatmaps: the demo's 6-DoF matrices, and the personalised (clinical-test)
+    // matrices, whose terms the clinical tests did not excite are hatched.
+    let (mut six, mut pers) = (0, 0);
+    for (id, _) in figs.iter().filter(|(_, k)| k == "matrix") {
+        let b = block(id);
+        let title = &b[b.find("<title>").unwrap()..b.find("</title>").unwrap()];
+        if title.contains("personalised from clinical tests") {
+            pers += 1;
+            assert!(
+                b.contains(">not identified</text>"),
+                "{id}: nothing hatched"
+            );
+        } else {
+            six += 1;
+        }
+    }
+    assert_eq!(six, files.len());
+    assert!(pers >= 1, "no personalised matrix");
+    assert_eq!(count("springs"), six + pers);
+    // Their agreement with the 6-DoF matrices (laxity compare), with the caveat.
+    assert!(
+        figs.iter().any(|(id, _)| id.starts_with("ba-compare-0-")),
+        "{figs:?}"
+    );
+    assert!(html.contains("Agreement of clinical-test matrices with 6-DoF matrices"));
+    assert!(html.contains(&report::svg::escape(report::DEMO_PRIOR_CAVEAT)));
     for f in &files {
         let sha = laxity_host::dataset::sha256_hex(&std::fs::read(f).unwrap());
         assert!(html.contains(&sha), "{} not in the provenance", f.display());

@@ -459,6 +459,55 @@ pub fn comparison_plots(c: &Comparison, id: &str, file: &str) -> Vec<(BlandAltma
         .collect()
 }
 
+/// The summary table of comparisons `(source, comparison)`: every pooled line
+/// (sub-blocks and PAD elements) in display units.
+pub fn comparison_table(cs: &[(String, &Comparison)]) -> super::html::Table {
+    use super::html::Cell;
+    let g = |v: f64| Cell::num(super::svg::fmt_sig(v, 3));
+    let mut rows = Vec::new();
+    for (src, c) in cs {
+        for l in c.lines.iter().filter(|l| !l.quantity.starts_with("C[")) {
+            let (unit, f) = compare_display_unit(&l.unit);
+            let b = &l.stats;
+            rows.push(vec![
+                Cell::text(&l.quantity),
+                Cell::text(l.case.replace('_', " ")),
+                Cell::num(b.n.to_string()),
+                g(b.median_bias * f),
+                g(b.p40_p60_range * f),
+                Cell::num(format!(
+                    "{} to {}",
+                    super::svg::fmt_sig(b.loa_low * f, 3),
+                    super::svg::fmt_sig(b.loa_high * f, 3)
+                )),
+                Cell::num(format!(
+                    "{} to {}",
+                    super::svg::fmt_sig(b.mean_minus_196sd * f, 3),
+                    super::svg::fmt_sig(b.mean_plus_196sd * f, 3)
+                )),
+                Cell::text(if unit == "1" { "–".to_string() } else { unit }),
+                Cell::code(src),
+            ]);
+        }
+    }
+    super::html::Table {
+        caption: "Agreement of clinical-test matrices with 6-DoF matrices (clinical − reference)".into(),
+        header: vec![
+            "quantity".into(),
+            "case".into(),
+            "n".into(),
+            "median bias".into(),
+            "p60 − p40".into(),
+            "limits p2.5 to p97.5".into(),
+            "mean ± 1.96 SD".into(),
+            "unit".into(),
+            "source".into(),
+        ],
+        rows,
+        notes: vec!["Percentiles by MATLAB's prctile rule; PAD axes paired by direction before differencing (`laxity compare`).".into()],
+    }
+}
+
 /// Held-out `(measured, predicted)` displacement pairs per DoF (internal units:
 /// mm, rad) of leave-k-out cross-validation, folded exactly as
 /// [`crate::validate::cross_validate`] folds (sample `n` is held out in fold

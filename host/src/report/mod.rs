@@ -813,14 +813,19 @@ pub fn matrix_title(rec: &MatrixRecord) -> String {
         format!(" ({})", who.join(", "))
     };
     format!(
-        "{}° flexion, {}{}",
+        "{}° flexion, {}{}{}",
         fmt_short(rec.flexion_deg),
         if rec.condition.is_empty() {
             "condition not stated"
         } else {
             &rec.condition
         },
-        who
+        who,
+        if rec.method.starts_with("personalised") {
+            ", personalised from clinical tests"
+        } else {
+            ""
+        }
     )
 }
 
@@ -977,7 +982,8 @@ pub fn from_inputs(
             match crate::validate::validate_group(&tests, &opts, 5) {
                 Ok(v) => {
                     let have = matrices.iter().any(|(_, r)| {
-                        (r.flexion_deg - v.flexion_deg).abs() < 0.5
+                        !r.method.starts_with("personalised")
+                            && (r.flexion_deg - v.flexion_deg).abs() < 0.5
                             && r.condition == ds.subject.condition
                             && r.subject.side == ds.subject.side
                             && r.subject.pseudonym == ds.subject.pseudonym
@@ -1101,12 +1107,18 @@ pub fn from_inputs(
     let mut k = 0;
     for ds in datasets {
         for t in ds.tests.iter().filter(|t| t.kind == TestKind::Lachman) {
-            let Some((_, rec)) = sorted.iter().find(|(_, r)| {
+            let same = |r: &MatrixRecord| {
                 (r.flexion_deg - t.flexion_deg).abs() < 0.5
                     && r.condition == ds.subject.condition
                     && r.subject.side == ds.subject.side
                     && r.subject.pseudonym == ds.subject.pseudonym
-            }) else {
+            };
+            // A 6-DoF matrix first: a personalised one was fitted to this very test.
+            let Some((_, rec)) = sorted
+                .iter()
+                .find(|(_, r)| same(r) && !r.method.starts_with("personalised"))
+                .or_else(|| sorted.iter().find(|(_, r)| same(r)))
+            else {
                 continue;
             };
             let pairs = inputs::lachman_prediction(t, rec);
@@ -1154,6 +1166,11 @@ pub fn from_inputs(
 pub fn add_comparison(d: &mut ReportData, src: &Source, c: &inputs::Comparison, id: &str) {
     d.bland_altman
         .extend(inputs::comparison_plots(c, id, &src.path));
+    let t = inputs::comparison_table(&[(src.path.clone(), c)]);
+    match &mut d.ba_table {
+        Some(have) => have.rows.extend(t.rows),
+        None => d.ba_table = Some(t),
+    }
     d.provenance.push(source_entry(
         "comparison (laxity compare --json)",
         src,
@@ -1197,7 +1214,44 @@ pub fn write_demo(out: &Path, datasets: &[Dataset], matrix_files: &[PathBuf]) ->
         .iter()
         .map(|p| read_matrix_file(p))
         .collect::<Result<Vec<_>>>()?;
-    let mut data = from_inputs(datasets, &matrices);
+    // Personalise the shipped population prior with each knee's clinical tests
+    // and compare the result with the demo's 6-DoF matrix of the same knee and angle.
+    let (personalised, pairs, mut notes) = demo_personalise(datasets, &matrices);
+    let mut all = matrices.clone();
+    all.extend(personalised.iter().map(|r| (None, r.clone())));
+    let mut data = from_inputs(datasets, &all);
+    if !pairs.is_empty() {
+        let ps: Vec<crate::compare::Pair> = pairs.iter().map(|p| p.1.clone()).collect();
+        match crate::compare::compare(&ps) {
+            Ok(lines) => {
+                let c = inputs::Comparison {
+                    pairs: pairs.iter().map(|p| p.0.clone()).collect(),
+                    lines: lines
+                        .into_iter()
+                        .map(|l| inputs::CompareLine {
+                            quantity: l.quantity,
+                            case: l.case,
+                            unit: l.unit,
+                            stats: l.stats,
+                        })
+                        .collect(),
+                };
+                let src = Source {
+                    path: "laxity demo: personalised vs 6-DoF matrices".into(),
+                    sha256: String::new(),
+                };
+                add_comparison(&mut data, &src, &c, "ba-compare-0");
+                if let Some(t) = &mut data.ba_table {
+                    t.notes.push(DEMO_PRIOR_CAVEAT.into());
+                }
+            }
+            Err(e) => notes.push(format!("comparison: {e}")),
+        }
+    }
+    if !notes.is_empty() {
+        data.missing_reasons
+            .push(("agreement".into(), notes.join("; ")));
+    }
     data.title = "Knee laxity report: laxity demo (simulated knees)".into();
     data.summary.insert(
         0,
@@ -1207,6 +1261,106 @@ pub fn write_demo(out: &Path, datasets: &[Dataset], matrix_files: &[PathBuf]) ->
         ),
     );
     write(out, &data)
+}
+
+/// Why the demo's agreement is optimistic (stated under its table).
+pub const DEMO_PRIOR_CAVEAT: &str = "Demo caveat: the prior is the shipped population, built from the thesis specimen, and the virtual knee is that same specimen, so the unexcited terms start near the truth and this agreement is optimistic; with real knees the prior is another knee.";
+
+/// The demo's clinical-test matrices: per dataset and flexion angle with
+/// clinical tests, the shipped population prior personalised with them
+/// ([`crate::personalise`]), paired with the 6-DoF matrix of that knee and angle
+/// for [`crate::compare`]. Returns the records, the pairs and notes on what failed.
+#[allow(clippy::type_complexity)]
+pub fn demo_personalise(
+    datasets: &[Dataset],
+    matrices: &[(Option<Source>, MatrixRecord)],
+) -> (
+    Vec<MatrixRecord>,
+    Vec<(inputs::ComparePair, crate::compare::Pair)>,
+    Vec<String>,
+) {
+    let mut recs = Vec::new();
+    let mut pairs = Vec::new();
+    let mut notes = Vec::new();
+    let model = match crate::population::PopulationModel::shipped() {
+        Ok(m) => m,
+        Err(e) => return (recs, pairs, vec![format!("population model: {e}")]),
+    };
+    let opts = crate::personalise::Options::default();
+    for ds in datasets {
+        let mut flex: Vec<i64> = ds
+            .tests
+            .iter()
+            .filter(|t| t.kind.is_clinical())
+            .map(|t| t.flexion_deg.round() as i64)
+            .collect();
+        flex.sort();
+        flex.dedup();
+        for f in flex {
+            let sub = Dataset {
+                tests: ds
+                    .tests
+                    .iter()
+                    .filter(|t| t.kind.is_clinical() && (t.flexion_deg - f as f64).abs() <= 0.5)
+                    .cloned()
+                    .collect(),
+                ..ds.clone()
+            };
+            let what = format!("{} at {f}°", knee_label(ds, true));
+            let p = crate::personalise::collect(&sub.tests, opts.ell_mm).and_then(|(clin, _)| {
+                let prior = model.prior(&ds.subject.condition, clin.flexion_deg)?;
+                let p = crate::personalise::personalise(
+                    &prior.compliance,
+                    &clin,
+                    prior.dispersion_rms,
+                    &opts,
+                )?;
+                Ok((p, prior))
+            });
+            let (p, prior) = match p {
+                Ok(x) => x,
+                Err(e) => {
+                    notes.push(format!("{what}: not personalised: {e}"));
+                    continue;
+                }
+            };
+            let rec = crate::personalise::to_record(
+                &p,
+                &sub,
+                &format!("shipped population ({})", prior.how),
+                ds.sources.clone(),
+                &opts,
+            );
+            let reference = matrices.iter().find(|(_, r)| {
+                (r.flexion_deg - rec.flexion_deg).abs() < 0.5
+                    && r.condition == rec.condition
+                    && r.subject.side == rec.subject.side
+                    && r.subject.pseudonym == rec.subject.pseudonym
+            });
+            if let Some((src, r)) = reference {
+                let case = crate::compare::case_of(&rec);
+                pairs.push((
+                    inputs::ComparePair {
+                        clinical: matrix_title(&rec),
+                        reference: src
+                            .as_ref()
+                            .map(|s| s.path.clone())
+                            .unwrap_or_else(|| matrix_title(r)),
+                        case: case.name().into(),
+                    },
+                    crate::compare::Pair {
+                        clinical: crate::spd::from_array(&rec.compliance),
+                        reference: crate::spd::from_array(&r.compliance),
+                        case,
+                    },
+                ));
+            } else {
+                notes.push(format!("{what}: no 6-DoF matrix to compare with"));
+            }
+            recs.push(rec);
+        }
+    }
+    (recs, pairs, notes)
 }
 
 const REPORT_USAGE: &str =
