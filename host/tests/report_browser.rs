@@ -87,6 +87,11 @@ struct Run {
 
 /// Chromium headless with a fresh profile, no network services, on `page`.
 fn chromium_run(page: &Path, work: &Path, extra: &[String]) -> Run {
+    chromium_run_env(page, work, extra, &[])
+}
+
+/// [`chromium_run`] with extra environment variables.
+fn chromium_run_env(page: &Path, work: &Path, extra: &[String], env: &[(&str, &Path)]) -> Run {
     let profile = work.join(format!("profile-{}", extra.len()));
     let _ = std::fs::remove_dir_all(&profile);
     let url = format!("file://{}", page.canonicalize().unwrap().display());
@@ -108,6 +113,7 @@ fn chromium_run(page: &Path, work: &Path, extra: &[String]) -> Run {
             "--virtual-time-budget=5000",
         ])
         .arg(format!("--user-data-dir={}", profile.display()))
+        .envs(env.iter().map(|(k, v)| (*k, *v)))
         .args(extra)
         .arg(&url)
         .stdin(Stdio::null())
@@ -777,6 +783,85 @@ fn report_renders_every_figure_in_headless_chromium() {
     let text = String::from_utf8_lossy(&bytes);
     let pages = text.matches("/Type /Page").count() - text.matches("/Type /Pages").count();
     assert!(pages >= 2, "{pages} PDF pages");
+    assert!(html.contains("@media print{"), "no print style");
+    assert_eq!(pdf_fonts(&bytes), ["DejaVuSans", "DejaVuSans-Bold"]);
+}
+
+/// Font names embedded in a PDF (`/FontName /ABCDEF+Name`), without the subset tag.
+fn pdf_fonts(pdf: &[u8]) -> Vec<String> {
+    let text = String::from_utf8_lossy(pdf);
+    let mut out: Vec<String> = text
+        .match_indices("/FontName /")
+        .map(|(a, k)| {
+            let name: String = text[a + k.len()..]
+                .chars()
+                .take_while(|c| !c.is_whitespace() && *c != '/' && *c != '>')
+                .collect();
+            name.split_once('+')
+                .map(|x| x.1.to_string())
+                .unwrap_or(name)
+        })
+        .collect();
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// No system font at all (an empty fontconfig): the page still prints with
+/// both embedded faces, embedded in the PDF. Control: a plain page without the
+/// embedded font prints no font at all there, so the fonts in the report's PDF
+/// can only be the page's own.
+#[test]
+fn report_needs_no_system_font_on_screen_or_in_print() {
+    let work = scratch("nofonts");
+    let conf = work.join("fonts.conf");
+    std::fs::write(
+        &conf,
+        format!(
+            "<?xml version=\"1.0\"?>\n<!DOCTYPE fontconfig SYSTEM \"fonts.dtd\">\n<fontconfig><cachedir>{}</cachedir></fontconfig>\n",
+            work.join("fc-cache").display()
+        ),
+    )
+    .unwrap();
+    let env = [("FONTCONFIG_FILE", conf.as_path())];
+    let data = report_data();
+    let path = report::write(&work, &data).unwrap();
+    // (Printing, not the DOM dump: with no system font at all, Chromium 156's
+    // `document.fonts` sometimes reports the embedded faces as `error` under
+    // --virtual-time-budget even though it draws and prints with them; with the
+    // normal system fonts present the on-screen check above reports both loaded.)
+    let pdf = work.join("report.pdf");
+    chromium_run_env(
+        &path,
+        &work,
+        &[
+            format!("--print-to-pdf={}", pdf.display()),
+            "--no-pdf-header-footer".into(),
+        ],
+        &env,
+    );
+    let fonts = pdf_fonts(&std::fs::read(&pdf).unwrap());
+    assert_eq!(fonts, ["DejaVuSans", "DejaVuSans-Bold"], "{fonts:?}");
+
+    let plain = work.join("plain.html");
+    std::fs::write(
+        &plain,
+        "<!DOCTYPE html><html><body><p style=\"font-family:sans-serif\">plain text</p></body></html>",
+    )
+    .unwrap();
+    let pdf2 = work.join("plain.pdf");
+    chromium_run_env(
+        &plain,
+        &work,
+        &[
+            format!("--print-to-pdf={}", pdf2.display()),
+            "--no-pdf-header-footer".into(),
+        ],
+        &env,
+    );
+    let bytes = std::fs::read(&pdf2).unwrap();
+    assert!(bytes.starts_with(b"%PDF-"));
+    assert!(pdf_fonts(&bytes).is_empty(), "a system font was found");
 }
 
 /// Negative control: a console error, a script error and a blocked fetch are all seen.
