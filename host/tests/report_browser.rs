@@ -812,7 +812,7 @@ fn pdf_fonts(pdf: &[u8]) -> Vec<String> {
 /// embedded font prints no font at all there, so the fonts in the report's PDF
 /// can only be the page's own.
 #[test]
-fn report_needs_no_system_font_on_screen_or_in_print() {
+fn report_prints_with_no_system_font() {
     let work = scratch("nofonts");
     let conf = work.join("fonts.conf");
     std::fs::write(
@@ -1046,6 +1046,25 @@ fn report_command_writes_the_page_and_prints_its_path() {
     let err = String::from_utf8(out.stderr).unwrap();
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("bad.json:"), "{err}");
+
+    // A comparison whose lines lack their statistics: one line naming the file.
+    let bad = work.join("badcmp.json");
+    std::fs::write(&bad, r#"{"pairs": [], "lines": [{"quantity": "x"}]}"#).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_laxity"))
+        .arg("report")
+        .arg(&bad)
+        .arg("--out")
+        .arg(work.join("out4"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("badcmp.json") && err.contains("laxity compare"),
+        "{err}"
+    );
+    assert!(!work.join("out4").join("report.html").exists());
 }
 
 /// The real pipeline: the simulator's two knees (intact and ACL-deficient) at
@@ -1223,4 +1242,97 @@ fn demo_writes_the_report_and_prints_its_path() {
     assert!(std::fs::read(&shot)
         .unwrap()
         .starts_with(b"\x89PNG\r\n\x1a\n"));
+}
+
+/// `laxity report` on what `laxity simulate` writes: a session of each knee
+/// (intact, ACL-deficient) and a plain CSV with its subject given on the command
+/// line. The page passes the page checks; both knees are on the Lachman plot and
+/// in the clinical table; every input file is named with its SHA-256.
+#[test]
+fn report_of_simulated_sessions_and_csv() {
+    let work = scratch("sessions");
+    let laxity = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_laxity"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "laxity {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let p = |n: &str| work.join(n).display().to_string();
+    for cond in ["intact", "acl_deficient"] {
+        laxity(&[
+            "simulate",
+            "--condition",
+            cond,
+            "--flexion",
+            "30",
+            "--out",
+            &p(&format!("{cond}.lxs")),
+        ]);
+    }
+    laxity(&[
+        "simulate",
+        "--flexion",
+        "60",
+        "--protocol",
+        "lachman",
+        "--csv",
+        "--out",
+        &p("extra.csv"),
+    ]);
+    let printed = laxity(&[
+        "report",
+        &p("intact.lxs"),
+        &p("acl_deficient.lxs"),
+        "--subject",
+        "CSV1",
+        "--side",
+        "right",
+        "--condition",
+        "intact",
+        &p("extra.csv"),
+        "--out",
+        &p("out"),
+    ]);
+    let path = PathBuf::from(printed.trim());
+    assert_eq!(path, work.join("out").join("report.html"));
+    let (figs, r) = check_page(
+        &work,
+        &path,
+        &["curves", "matrix", "springs", "bars", "scatter"],
+    );
+    let html = std::fs::read_to_string(&path).unwrap();
+    for f in ["intact.lxs", "acl_deficient.lxs", "extra.csv"] {
+        let sha = laxity_host::dataset::sha256_hex(&std::fs::read(work.join(f)).unwrap());
+        assert!(html.contains(&sha), "{f} not in the provenance");
+    }
+    assert!(html.contains("recorded by"), "session detail missing");
+    // The 30° Lachman plot overlays both knees (two curves, rings at the cues).
+    let lach = r["figures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["id"] == "curve-lachman-300")
+        .unwrap_or_else(|| panic!("no 30° Lachman plot: {figs:?}"));
+    assert!(lach["tags"]["polyline"].as_i64().unwrap() >= 2, "{lach}");
+    // The CSV knee, subject from the command line, is named.
+    assert!(html.contains("CSV1: right knee, intact"), "CSV subject");
+    // Clinical table of both knees at 30°, the ACL-deficient one laxer at 89 N.
+    let data_ds: Vec<laxity_host::dataset::Dataset> = ["intact", "acl_deficient"]
+        .iter()
+        .map(|c| {
+            let (d, _) = report::inputs::load_session(&work.join(format!("{c}.lxs"))).unwrap();
+            d
+        })
+        .collect();
+    let clin = report::inputs::clinical_from_datasets(&data_ds);
+    assert_eq!(clin.len(), 1);
+    let ssd = clin[0].ssd()[1].expect("SSD at 89 N");
+    assert!(ssd > 0.0, "SSD {ssd}");
+    assert!(html.contains(&format!("{ssd:.1}")));
 }

@@ -288,6 +288,7 @@ pub fn clinical_from_datasets(datasets: &[Dataset]) -> Vec<ClinicalNumbers> {
             ));
         }
         out.push(ClinicalNumbers {
+            measured: (num_r.is_some(), num_o.is_some()),
             notes,
             flexion_deg: f10 as f64 / 10.0,
             reference_label: reference

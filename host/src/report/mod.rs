@@ -69,6 +69,9 @@ pub struct ClinicalNumbers {
     pub extra: Vec<(String, Option<f64>, Option<f64>, String)>,
     /// How each knee's numbers were read (the 0 N reference), or why they are missing.
     pub notes: Vec<String>,
+    /// Whether each knee (reference, other) has Lachman numbers at all (test
+    /// present and readable): without them a level is unknown, not "not reached".
+    pub measured: (bool, bool),
 }
 
 impl ClinicalNumbers {
@@ -183,6 +186,13 @@ pub fn build_page(d: &ReportData) -> Page {
         ],
         ..Default::default()
     };
+    let att = |measured: bool, v: Option<f64>| {
+        if measured {
+            opt_mm(v)
+        } else {
+            Cell::muted("no test")
+        }
+    };
     for (k, c) in d.clinical.iter().enumerate() {
         let ssd = c.ssd();
         let refs = [
@@ -198,8 +208,8 @@ pub fn build_page(d: &ReportData) -> Page {
             .map(|(i, (l, s))| {
                 vec![
                     Cell::text(format!("ATT at {} N", fmt_short(l.force_n))),
-                    opt_mm(l.att_reference_mm),
-                    opt_mm(l.att_other_mm),
+                    att(c.measured.0, l.att_reference_mm),
+                    att(c.measured.1, l.att_other_mm),
                     match s {
                         Some(v) => Cell::num(svg::minus(format!("{v:.1}"))),
                         None => Cell::muted("–"),
@@ -217,8 +227,8 @@ pub fn build_page(d: &ReportData) -> Page {
         let (ci_a, ci_b) = c.compliance_index();
         rows.push(vec![
             Cell::text("compliance index ATT(89 N) − ATT(67 N)"),
-            opt_mm(ci_a),
-            opt_mm(ci_b),
+            att(c.measured.0, ci_a),
+            att(c.measured.1, ci_b),
             Cell::muted("–"),
             Cell::muted("KT-1000: normal mean 0.87 mm, 95 % ≤ 1.8 mm"),
         ]);
@@ -252,6 +262,18 @@ pub fn build_page(d: &ReportData) -> Page {
                 .chain(c.notes.iter().cloned())
                 .collect(),
         }));
+        if ssd.iter().all(|v| v.is_none()) {
+            s.blocks.push(Block::Note(format!(
+                "No SSD chart at {}° flexion: no side-to-side difference is determined ({}).",
+                fmt_short(c.flexion_deg),
+                if c.measured.1 {
+                    "no force cue reached by both knees"
+                } else {
+                    "only one knee has a Lachman test at this angle"
+                }
+            )));
+            continue;
+        }
         let bars = BarPlot {
             id: format!("ssd-{k}"),
             title: format!("SSD at {}° flexion", fmt_short(c.flexion_deg)),
@@ -386,6 +408,8 @@ pub fn build_page(d: &ReportData) -> Page {
     }
     if d.bland_altman.is_empty() {
         s.missing = Some(d.reason("agreement", "no method comparison among the inputs"));
+    } else if let Some((_, why)) = d.missing_reasons.iter().find(|(k, _)| k == "agreement") {
+        s.blocks.push(Block::Note(format!("Not compared: {why}")));
     }
     sections.push(s);
 
@@ -1506,9 +1530,67 @@ mod tests {
             ],
             extra: vec![],
             notes: vec![],
+            measured: (true, true),
         };
         assert_eq!(c.ssd(), vec![Some(3.5), Some(4.5), None]);
         assert_eq!(c.compliance_index(), (Some(1.0), Some(2.0)));
+    }
+
+    #[test]
+    fn one_knee_has_no_ssd_chart_and_its_missing_side_is_not_called_unreached() {
+        let d = ReportData {
+            clinical: vec![ClinicalNumbers {
+                flexion_deg: 60.0,
+                reference_label: "right knee, intact".into(),
+                other_label: "other knee (not in the inputs)".into(),
+                levels: LACHMAN_FORCES_N
+                    .iter()
+                    .map(|&f| ClinicalLevel {
+                        force_n: f,
+                        att_reference_mm: (f < 100.0).then_some(f / 20.0),
+                        att_other_mm: None,
+                    })
+                    .collect(),
+                extra: vec![],
+                notes: vec![],
+                measured: (true, false),
+            }],
+            ..Default::default()
+        };
+        let page = build_page(&d);
+        let figs = page
+            .sections
+            .iter()
+            .flat_map(|s| &s.blocks)
+            .filter(|b| matches!(b, Block::Figure(_)))
+            .count();
+        assert_eq!(figs, 0);
+        let h = html::render(&page);
+        assert!(h.contains("only one knee has a Lachman test at this angle"));
+        // The reference knee did not reach 134 N; the other knee has no test.
+        assert_eq!(h.matches(">not reached<").count(), 1, "{h}");
+        assert_eq!(h.matches(">no test<").count(), 4);
+    }
+
+    #[test]
+    fn what_failed_is_stated_even_beside_other_plots() {
+        let mut d = ReportData {
+            bland_altman: vec![(
+                BlandAltmanPlot {
+                    id: "ba".into(),
+                    points: vec![(1.0, 0.5)],
+                    ..Default::default()
+                },
+                String::new(),
+            )],
+            ..Default::default()
+        };
+        d.missing_reasons.push((
+            "agreement".into(),
+            "S1 at 30°: not personalised: boom".into(),
+        ));
+        let h = html::render(&build_page(&d));
+        assert!(h.contains("Not compared: S1 at 30°: not personalised: boom"));
     }
 
     #[test]
