@@ -100,6 +100,8 @@ fn chromium_run_env(page: &Path, work: &Path, extra: &[String], env: &[(&str, &P
             "--headless",
             "--no-sandbox",
             "--disable-gpu",
+            // Containers often have a tiny /dev/shm; use /tmp instead.
+            "--disable-dev-shm-usage",
             "--disable-quic",
             "--no-first-run",
             "--disable-background-networking",
