@@ -1294,6 +1294,59 @@ mod tests {
         assert_eq!(thin(&pts[..10], 2500).len(), 10);
     }
 
+    /// The legend box (`stroke="#d0d7de"`): its (x, y) and the legend labels.
+    fn legend_of(svg: &str) -> ((f64, f64), usize) {
+        let doc = roxmltree::Document::parse(svg).unwrap();
+        let r = doc
+            .descendants()
+            .find(|n| n.has_tag_name("rect") && n.attribute("stroke") == Some("#d0d7de"))
+            .expect("no legend box");
+        let v = |k: &str| r.attribute(k).unwrap().parse::<f64>().unwrap();
+        let labels = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text") && n.text() == Some("knee A"))
+            .count();
+        ((v("x"), v("y")), labels)
+    }
+
+    #[test]
+    fn legend_avoids_the_data_and_lists_each_entry_once() {
+        let line = |a: f64, b: f64| -> Vec<(f64, f64)> {
+            (0..=100)
+                .map(|i| (-100.0 + 2.0 * i as f64, a + b * i as f64))
+                .collect()
+        };
+        let plot = |pts: Vec<(f64, f64)>| CurvePlot {
+            id: "c".into(),
+            title: "t".into(),
+            x_label: "AP force (N)".into(),
+            y_label: "AP translation (mm)".into(),
+            // The same knee twice (a repeat with the same label and colour).
+            series: vec![
+                Series {
+                    label: "knee A".into(),
+                    points: pts.clone(),
+                    dashed: false,
+                    color: 0,
+                },
+                Series {
+                    label: "knee A".into(),
+                    points: pts,
+                    dashed: false,
+                    color: 0,
+                },
+            ],
+            x_marks: vec![],
+        };
+        // Falling diagonal (top-left to bottom-right): the top-right corner is free.
+        let ((x, y), n) = legend_of(&curves(&plot(line(10.0, -0.2))));
+        assert!(x > ML + (W - ML - MR) / 2.0 && y < MT + 20.0, "({x}, {y})");
+        assert_eq!(n, 1, "identical entries shown once");
+        // Rising diagonal: the top-left corner is free (and preferred on ties).
+        let ((x, y), _) = legend_of(&curves(&plot(line(-10.0, 0.2))));
+        assert!(x < ML + 20.0 && y < MT + 20.0, "({x}, {y})");
+    }
+
     #[test]
     fn unidentified_terms_are_hatched_and_labelled() {
         let mut identified = [[true; 6]; 6];
