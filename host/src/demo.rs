@@ -12,7 +12,8 @@
 //! displacement directions), [`synth::load_directions`]. It also counts the identified terms
 //! whose nominal 95% interval contains that held truth. Writes the matrix JSON files, the QC
 //! tables, `recovered_vs_true.txt` (every term, recovered ± SE next to the truth, or "not
-//! identified" next to the full truth) and `summary.json` to the output folder and prints its
+//! identified" next to the full truth), `summary.json` and the HTML report (`report.html`, see
+//! [`crate::report`]) to the output folder and prints their
 //! path.
 
 use crate::error::{Error, Result};
@@ -209,6 +210,10 @@ pub fn run_config(out: &Path, cfg: &SimConfig) -> Result<DemoSummary> {
     }
     let tpath = out.join("recovered_vs_true.txt");
     std::fs::write(&tpath, terms).map_err(|e| Error::file(&tpath, format!("cannot write: {e}")))?;
+    // The HTML report of the same datasets and matrix files (`laxity report`).
+    let datasets: Vec<_> = sims.iter().map(|s| s.dataset.clone()).collect();
+    let files: Vec<PathBuf> = rows.iter().map(|r| PathBuf::from(&r.matrix_file)).collect();
+    crate::report::write_demo(out, &datasets, &files)?;
     let summary = DemoSummary {
         simulation: cfg.parameters(),
         fit: parameters(&opts),
@@ -332,10 +337,11 @@ pub fn cmd_demo(mut args: lexopt::Parser) -> Result<()> {
     let s = run(&out, seed)?;
     print!("{}", render(&s));
     println!(
-        "outputs (matrix JSON files, QC tables, recovered_vs_true.txt, summary.json) in {} ({:.1} s)",
+        "outputs (matrix JSON files, QC tables, recovered_vs_true.txt, summary.json, report.html) in {} ({:.1} s)",
         out.display(),
         t0.elapsed().as_secs_f64()
     );
+    println!("report: {}", crate::report::page_path(&out).display());
     Ok(())
 }
 

@@ -64,8 +64,14 @@ pub struct ClinicalNumbers {
     pub other_label: String,
     /// ATT per force level.
     pub levels: Vec<ClinicalLevel>,
-    /// Extra rows (rotation at a stated torque ...): name, reference, other, unit.
+    /// Extra rows (ATT at the maximum force, rotation at a stated torque ...):
+    /// name, reference, other, unit.
     pub extra: Vec<(String, Option<f64>, Option<f64>, String)>,
+    /// How each knee's numbers were read (the 0 N reference), or why they are missing.
+    pub notes: Vec<String>,
+    /// Whether each knee (reference, other) has Lachman numbers at all (test
+    /// present and readable): without them a level is unknown, not "not reached".
+    pub measured: (bool, bool),
 }
 
 impl ClinicalNumbers {
@@ -176,9 +182,16 @@ pub fn build_page(d: &ReportData) -> Page {
         id: "clinical".into(),
         title: "Clinical numbers".into(),
         intro: vec![
-            "Anterior tibial translation (ATT) of the Lachman test at the KT-1000 force cues, relative to the start of each test, and the side-to-side difference (SSD). Literature thresholds are listed as references beside the numbers; they are not a diagnosis.".into(),
+            "Anterior tibial translation (ATT) of the Lachman test at the KT-1000 force cues, read as `laxity clinical` reads it: on the loading branch, relative to the A-P translation at 0 N (each table's notes say where), and the side-to-side difference (SSD). Levels a test never reached are not extrapolated. Literature thresholds are listed as references beside the numbers; they are not a diagnosis.".into(),
         ],
         ..Default::default()
+    };
+    let att = |measured: bool, v: Option<f64>| {
+        if measured {
+            opt_mm(v)
+        } else {
+            Cell::muted("no test")
+        }
     };
     for (k, c) in d.clinical.iter().enumerate() {
         let ssd = c.ssd();
@@ -195,8 +208,8 @@ pub fn build_page(d: &ReportData) -> Page {
             .map(|(i, (l, s))| {
                 vec![
                     Cell::text(format!("ATT at {} N", fmt_short(l.force_n))),
-                    opt_mm(l.att_reference_mm),
-                    opt_mm(l.att_other_mm),
+                    att(c.measured.0, l.att_reference_mm),
+                    att(c.measured.1, l.att_other_mm),
                     match s {
                         Some(v) => Cell::num(svg::minus(format!("{v:.1}"))),
                         None => Cell::muted("–"),
@@ -214,8 +227,8 @@ pub fn build_page(d: &ReportData) -> Page {
         let (ci_a, ci_b) = c.compliance_index();
         rows.push(vec![
             Cell::text("compliance index ATT(89 N) − ATT(67 N)"),
-            opt_mm(ci_a),
-            opt_mm(ci_b),
+            att(c.measured.0, ci_a),
+            att(c.measured.1, ci_b),
             Cell::muted("–"),
             Cell::muted("KT-1000: normal mean 0.87 mm, 95 % ≤ 1.8 mm"),
         ]);
@@ -245,8 +258,22 @@ pub fn build_page(d: &ReportData) -> Page {
                 "literature reference (not a diagnosis)".into(),
             ],
             rows,
-            notes: vec![format!("SSD = {} − {}.", c.other_label, c.reference_label)],
+            notes: std::iter::once(format!("SSD = {} − {}.", c.other_label, c.reference_label))
+                .chain(c.notes.iter().cloned())
+                .collect(),
         }));
+        if ssd.iter().all(|v| v.is_none()) {
+            s.blocks.push(Block::Note(format!(
+                "No SSD chart at {}° flexion: no side-to-side difference is determined ({}).",
+                fmt_short(c.flexion_deg),
+                if c.measured.1 {
+                    "no force cue reached by both knees"
+                } else {
+                    "only one knee has a Lachman test at this angle"
+                }
+            )));
+            continue;
+        }
         let bars = BarPlot {
             id: format!("ssd-{k}"),
             title: format!("SSD at {}° flexion", fmt_short(c.flexion_deg)),
@@ -381,6 +408,8 @@ pub fn build_page(d: &ReportData) -> Page {
     }
     if d.bland_altman.is_empty() {
         s.missing = Some(d.reason("agreement", "no method comparison among the inputs"));
+    } else if let Some((_, why)) = d.missing_reasons.iter().find(|(k, _)| k == "agreement") {
+        s.blocks.push(Block::Note(format!("Not compared: {why}")));
     }
     sections.push(s);
 
@@ -392,8 +421,18 @@ pub fn build_page(d: &ReportData) -> Page {
         ..Default::default()
     };
     for f in &d.springs {
-        s.blocks
-            .push(figure(&f.id, "springs", &f.title, "", plots::springs(f)));
+        let caption = if f.omitted.is_empty() {
+            String::new()
+        } else {
+            format!("Not drawn: {}", f.omitted.join("; "))
+        };
+        s.blocks.push(figure(
+            &f.id,
+            "springs",
+            &f.title,
+            &caption,
+            plots::springs(f),
+        ));
         s.blocks.push(Block::Table(spring_table(f)));
     }
     if d.springs.is_empty() {
@@ -433,7 +472,7 @@ pub fn build_page(d: &ReportData) -> Page {
                         Cell::text(&p.role),
                         Cell::code(&p.path),
                         if p.sha256.is_empty() {
-                            Cell::muted("in memory")
+                            Cell::muted("no file hash")
                         } else {
                             Cell::code(&p.sha256)
                         },
@@ -492,10 +531,15 @@ fn spring_table(f: &SpringFigure) -> Table {
     }
 }
 
+/// Where [`write`] puts the page of output folder `dir`.
+pub fn page_path(dir: &Path) -> PathBuf {
+    dir.join("report.html")
+}
+
 /// The page written to `DIR/report.html`; returns the path.
 pub fn write(dir: &Path, data: &ReportData) -> Result<PathBuf> {
     std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
-    let path = dir.join("report.html");
+    let path = page_path(dir);
     let html = html::render(&build_page(data));
     std::fs::write(&path, html).map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
     Ok(path)
@@ -586,29 +630,40 @@ pub fn load_curves(datasets: &[Dataset]) -> Vec<CurvePlot> {
         p.dedup();
         p.len() > 1
     };
-    // Keys in first-seen order: clinical tests first, then single-DoF.
+    // Both directions of a single-DoF test share one plot (they meet at the origin).
+    let plot_kind = |k: TestKind| match k {
+        TestKind::SingleDof { axis, .. } => TestKind::SingleDof {
+            axis,
+            direction: laxity_shared::units::Direction::Positive,
+        },
+        k => k,
+    };
+    let f10 = |t: &TestData| (t.flexion_deg * 10.0).round() as i64;
     let mut keys: Vec<(TestKind, i64)> = Vec::new();
     for d in datasets {
         for t in &d.tests {
-            let k = (t.kind, (t.flexion_deg * 10.0).round() as i64);
+            let k = (plot_kind(t.kind), f10(t));
             if !keys.contains(&k) {
                 keys.push(k);
             }
         }
     }
-    keys.sort_by_key(|(k, f)| (!k.is_clinical(), *f, *k));
+    // Clinical tests first, then the axes in conventions order, each by flexion.
+    keys.sort_by_key(|(k, f)| (!k.is_clinical(), *k, *f));
     keys.into_iter()
-        .map(|(kind, f10)| {
+        .map(|(kind, fl)| {
             let axis = curve_axis(kind);
-            let flex = f10 as f64 / 10.0;
+            let flex = fl as f64 / 10.0;
             let mut series = Vec::new();
-            for d in datasets {
-                for (n, t) in d
+            for (di, d) in datasets.iter().enumerate() {
+                let mut seen: Vec<TestKind> = Vec::new();
+                for t in d
                     .tests
                     .iter()
-                    .filter(|t| t.kind == kind && (t.flexion_deg * 10.0).round() as i64 == f10)
-                    .enumerate()
+                    .filter(|t| plot_kind(t.kind) == kind && f10(t) == fl)
                 {
+                    let n = seen.iter().filter(|k| **k == t.kind).count();
+                    seen.push(t.kind);
                     let mut label = knee_label(d, several_subjects);
                     if n > 0 {
                         label.push_str(&format!(" (repeat {})", n + 1));
@@ -617,6 +672,7 @@ pub fn load_curves(datasets: &[Dataset]) -> Vec<CurvePlot> {
                         label,
                         points: curve_points(t, axis),
                         dashed: n > 0,
+                        color: di,
                     });
                 }
             }
@@ -625,9 +681,16 @@ pub fn load_curves(datasets: &[Dataset]) -> Vec<CurvePlot> {
             } else {
                 "moment"
             };
+            let (id, name) = match kind {
+                TestKind::SingleDof { axis, .. } => (
+                    axis.name().to_ascii_lowercase(),
+                    format!("{axis}+ and {axis}−"),
+                ),
+                k => (slug(k.label().as_str()), kind_name(k)),
+            };
             CurvePlot {
-                id: format!("curve-{}-{}", slug(kind.label().as_str()), f10),
-                title: format!("{} at {}° flexion", kind_name(kind), fmt_short(flex)),
+                id: format!("curve-{id}-{fl}"),
+                title: format!("{name} at {}° flexion", fmt_short(flex)),
                 x_label: format!("{} {load_name} ({})", axis, axis.display_load_unit()),
                 y_label: format!(
                     "{} {} ({})",
@@ -774,14 +837,19 @@ pub fn matrix_title(rec: &MatrixRecord) -> String {
         format!(" ({})", who.join(", "))
     };
     format!(
-        "{}° flexion, {}{}",
+        "{}° flexion, {}{}{}",
         fmt_short(rec.flexion_deg),
         if rec.condition.is_empty() {
             "condition not stated"
         } else {
             &rec.condition
         },
-        who
+        who,
+        if rec.method.starts_with("personalised") {
+            ", personalised from clinical tests"
+        } else {
+            ""
+        }
     )
 }
 
@@ -917,6 +985,7 @@ pub fn from_inputs(
     let opts = crate::fit::FitOptions::default();
     let mut matrices: Vec<(Option<Source>, MatrixRecord)> = matrices.to_vec();
     let mut validations = Vec::new();
+    let mut cv_plots = Vec::new();
     let mut notes = Vec::new();
     for ds in datasets {
         let mut flex: Vec<i64> = ds
@@ -937,7 +1006,8 @@ pub fn from_inputs(
             match crate::validate::validate_group(&tests, &opts, 5) {
                 Ok(v) => {
                     let have = matrices.iter().any(|(_, r)| {
-                        (r.flexion_deg - v.flexion_deg).abs() < 0.5
+                        !r.method.starts_with("personalised")
+                            && (r.flexion_deg - v.flexion_deg).abs() < 0.5
                             && r.condition == ds.subject.condition
                             && r.subject.side == ds.subject.side
                             && r.subject.pseudonym == ds.subject.pseudonym
@@ -949,6 +1019,20 @@ pub fn from_inputs(
                             None,
                             v.fit.to_record(&ds.subject, ds.sources.clone(), params),
                         ));
+                    }
+                    // The held-out predictions behind the table's NRMSE, as scatters.
+                    let (kept, _) = crate::preprocess::preprocess_group(&tests, &opts.preprocess);
+                    match inputs::cv_pairs(&kept, &opts, v.cv.k) {
+                        Ok(pairs) => cv_plots.extend(inputs::cv_scatters(
+                            &pairs,
+                            &v.cv,
+                            &format!("cv-{}", validations.len()),
+                            &format!("{}, {}°", knee_label(ds, true), fmt_short(v.flexion_deg)),
+                        )),
+                        Err(e) => notes.push(format!(
+                            "{} at {f}°: no cross-validation scatter: {e}",
+                            knee_label(ds, true)
+                        )),
                     }
                     validations.push((knee_label(ds, true), v));
                 }
@@ -1019,6 +1103,7 @@ pub fn from_inputs(
     if !validations.is_empty() {
         d.cv_table = Some(cv_table(&validations));
     }
+    d.cross_validation.extend(cv_plots);
     if !notes.is_empty() {
         d.missing_reasons
             .push(("validation".into(), notes.join("; ")));
@@ -1046,12 +1131,18 @@ pub fn from_inputs(
     let mut k = 0;
     for ds in datasets {
         for t in ds.tests.iter().filter(|t| t.kind == TestKind::Lachman) {
-            let Some((_, rec)) = sorted.iter().find(|(_, r)| {
+            let same = |r: &MatrixRecord| {
                 (r.flexion_deg - t.flexion_deg).abs() < 0.5
                     && r.condition == ds.subject.condition
                     && r.subject.side == ds.subject.side
                     && r.subject.pseudonym == ds.subject.pseudonym
-            }) else {
+            };
+            // A 6-DoF matrix first: a personalised one was fitted to this very test.
+            let Some((_, rec)) = sorted
+                .iter()
+                .find(|(_, r)| same(r) && !r.method.starts_with("personalised"))
+                .or_else(|| sorted.iter().find(|(_, r)| same(r)))
+            else {
                 continue;
             };
             let pairs = inputs::lachman_prediction(t, rec);
@@ -1094,10 +1185,213 @@ pub fn from_inputs(
     d
 }
 
+/// Adds a `laxity compare --json` result: its Bland–Altman plots, and the file
+/// and the matrix files it names in the provenance.
+pub fn add_comparison(d: &mut ReportData, src: &Source, c: &inputs::Comparison, id: &str) {
+    d.bland_altman
+        .extend(inputs::comparison_plots(c, id, &src.path));
+    let t = inputs::comparison_table(&[(src.path.clone(), c)]);
+    match &mut d.ba_table {
+        Some(have) => have.rows.extend(t.rows),
+        None => d.ba_table = Some(t),
+    }
+    d.provenance.push(source_entry(
+        "comparison (laxity compare --json)",
+        src,
+        &format!(
+            "{} pair(s); difference = clinical − 6-DoF reference",
+            c.pairs.len()
+        ),
+    ));
+    for p in &c.pairs {
+        for (role, f) in [("clinical", &p.clinical), ("reference", &p.reference)] {
+            // Hashed when the file is still where the comparison found it.
+            let sha = std::fs::read(f)
+                .map(|b| crate::dataset::sha256_hex(&b))
+                .unwrap_or_default();
+            let e = ProvenanceEntry {
+                role: format!("{role} matrix of the comparison"),
+                path: f.clone(),
+                sha256: sha,
+                detail: format!("case {}", p.case),
+            };
+            if !d.provenance.contains(&e) {
+                d.provenance.push(e);
+            }
+        }
+    }
+}
+
+/// A matrix file of `laxity fit` with its provenance entry (path and SHA-256).
+pub fn read_matrix_file(path: &Path) -> Result<(Option<Source>, MatrixRecord)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let rec: MatrixRecord = serde_json::from_slice(&bytes)
+        .map_err(|e| Error::line(path, e.line(), format!("not a matrix file: {e}")))?;
+    Ok((Some(Source::of_file(path, &bytes)), rec))
+}
+
+/// The report of `laxity demo`: the simulated datasets and the matrix files the
+/// demo wrote (read back, so the provenance names each with its SHA-256), as
+/// `laxity report` would build it; written to [`page_path`]`(out)`.
+pub fn write_demo(out: &Path, datasets: &[Dataset], matrix_files: &[PathBuf]) -> Result<PathBuf> {
+    let matrices = matrix_files
+        .iter()
+        .map(|p| read_matrix_file(p))
+        .collect::<Result<Vec<_>>>()?;
+    // Personalise the shipped population prior with each knee's clinical tests
+    // and compare the result with the demo's 6-DoF matrix of the same knee and angle.
+    let (personalised, pairs, mut notes) = demo_personalise(datasets, &matrices);
+    let mut all = matrices.clone();
+    all.extend(personalised.iter().map(|r| (None, r.clone())));
+    let mut data = from_inputs(datasets, &all);
+    if !pairs.is_empty() {
+        let ps: Vec<crate::compare::Pair> = pairs.iter().map(|p| p.1.clone()).collect();
+        match crate::compare::compare(&ps) {
+            Ok(lines) => {
+                let c = inputs::Comparison {
+                    pairs: pairs.iter().map(|p| p.0.clone()).collect(),
+                    lines: lines
+                        .into_iter()
+                        .map(|l| inputs::CompareLine {
+                            quantity: l.quantity,
+                            case: l.case,
+                            unit: l.unit,
+                            stats: l.stats,
+                        })
+                        .collect(),
+                };
+                let src = Source {
+                    path: "laxity demo: personalised vs 6-DoF matrices".into(),
+                    sha256: String::new(),
+                };
+                add_comparison(&mut data, &src, &c, "ba-compare-0");
+                if let Some(t) = &mut data.ba_table {
+                    t.notes.push(DEMO_PRIOR_CAVEAT.into());
+                }
+            }
+            Err(e) => notes.push(format!("comparison: {e}")),
+        }
+    }
+    if !notes.is_empty() {
+        data.missing_reasons
+            .push(("agreement".into(), notes.join("; ")));
+    }
+    data.title = "Knee laxity report: laxity demo (simulated knees)".into();
+    data.summary.insert(
+        0,
+        (
+            "inputs".into(),
+            "virtual specimens simulated by `laxity demo` (not measurements of a person)".into(),
+        ),
+    );
+    write(out, &data)
+}
+
+/// Why the demo's agreement is optimistic (stated under its table).
+pub const DEMO_PRIOR_CAVEAT: &str = "Demo caveat: the prior is the shipped population, built from the thesis specimen, and the virtual knee is that same specimen, so the unexcited terms start near the truth and this agreement is optimistic; with real knees the prior is another knee.";
+
+/// The demo's clinical-test matrices: per dataset and flexion angle with
+/// clinical tests, the shipped population prior personalised with them
+/// ([`crate::personalise`]), paired with the 6-DoF matrix of that knee and angle
+/// for [`crate::compare`]. Returns the records, the pairs and notes on what failed.
+#[allow(clippy::type_complexity)]
+pub fn demo_personalise(
+    datasets: &[Dataset],
+    matrices: &[(Option<Source>, MatrixRecord)],
+) -> (
+    Vec<MatrixRecord>,
+    Vec<(inputs::ComparePair, crate::compare::Pair)>,
+    Vec<String>,
+) {
+    let mut recs = Vec::new();
+    let mut pairs = Vec::new();
+    let mut notes = Vec::new();
+    let model = match crate::population::PopulationModel::shipped() {
+        Ok(m) => m,
+        Err(e) => return (recs, pairs, vec![format!("population model: {e}")]),
+    };
+    let opts = crate::personalise::Options::default();
+    for ds in datasets {
+        let mut flex: Vec<i64> = ds
+            .tests
+            .iter()
+            .filter(|t| t.kind.is_clinical())
+            .map(|t| t.flexion_deg.round() as i64)
+            .collect();
+        flex.sort();
+        flex.dedup();
+        for f in flex {
+            let sub = Dataset {
+                tests: ds
+                    .tests
+                    .iter()
+                    .filter(|t| t.kind.is_clinical() && (t.flexion_deg - f as f64).abs() <= 0.5)
+                    .cloned()
+                    .collect(),
+                ..ds.clone()
+            };
+            let what = format!("{} at {f}°", knee_label(ds, true));
+            let p = crate::personalise::collect(&sub.tests, opts.ell_mm).and_then(|(clin, _)| {
+                let prior = model.prior(&ds.subject.condition, clin.flexion_deg)?;
+                let p = crate::personalise::personalise(
+                    &prior.compliance,
+                    &clin,
+                    prior.dispersion_rms,
+                    &opts,
+                )?;
+                Ok((p, prior))
+            });
+            let (p, prior) = match p {
+                Ok(x) => x,
+                Err(e) => {
+                    notes.push(format!("{what}: not personalised: {e}"));
+                    continue;
+                }
+            };
+            let rec = crate::personalise::to_record(
+                &p,
+                &sub,
+                &format!("shipped population ({})", prior.how),
+                ds.sources.clone(),
+                &opts,
+            );
+            let reference = matrices.iter().find(|(_, r)| {
+                (r.flexion_deg - rec.flexion_deg).abs() < 0.5
+                    && r.condition == rec.condition
+                    && r.subject.side == rec.subject.side
+                    && r.subject.pseudonym == rec.subject.pseudonym
+            });
+            if let Some((src, r)) = reference {
+                let case = crate::compare::case_of(&rec);
+                pairs.push((
+                    inputs::ComparePair {
+                        clinical: matrix_title(&rec),
+                        reference: src
+                            .as_ref()
+                            .map(|s| s.path.clone())
+                            .unwrap_or_else(|| matrix_title(r)),
+                        case: case.name().into(),
+                    },
+                    crate::compare::Pair {
+                        clinical: crate::spd::from_array(&rec.compliance),
+                        reference: crate::spd::from_array(&r.compliance),
+                        case,
+                    },
+                ));
+            } else {
+                notes.push(format!("{what}: no 6-DoF matrix to compare with"));
+            }
+            recs.push(rec);
+        }
+    }
+    (recs, pairs, notes)
+}
+
 const REPORT_USAGE: &str =
     "usage: laxity report INPUT... --out DIR [--subject NAME] [--side left|right] [--condition C]
 
-INPUT: session files (*.lxs), plain CSV files (*.csv) and matrix files (*.json, from `laxity fit`).
+INPUT: session files (*.lxs), plain CSV files (*.csv), matrix files (*.json, from `laxity fit` or
+`laxity personalise`) and comparisons (*.json, from `laxity compare --json`).
 A plain CSV carries no subject: --subject, --side and --condition apply to the CSV files after them.
 Writes DIR/report.html (one self-contained page) and prints its path.";
 
@@ -1109,6 +1403,7 @@ pub fn cmd_report(mut p: lexopt::Parser) -> Result<()> {
     let mut datasets = Vec::new();
     let mut matrices = Vec::new();
     let mut details: Vec<(String, String)> = Vec::new();
+    let mut comparisons: Vec<(Source, inputs::Comparison)> = Vec::new();
     let mut any = false;
     while let Some(arg) = p.next()? {
         match arg {
@@ -1138,10 +1433,19 @@ pub fn cmd_report(mut p: lexopt::Parser) -> Result<()> {
                     "json" => {
                         let bytes = std::fs::read(&path)
                             .map_err(|e| Error::file(&path, format!("cannot read: {e}")))?;
-                        let rec: MatrixRecord = serde_json::from_slice(&bytes).map_err(|e| {
-                            Error::line(&path, e.line(), format!("not a matrix file: {e}"))
-                        })?;
-                        matrices.push((Some(Source::of_file(&path, &bytes)), rec));
+                        let v: serde_json::Value = serde_json::from_slice(&bytes)
+                            .map_err(|e| Error::line(&path, e.line(), format!("not JSON: {e}")))?;
+                        if inputs::is_comparison(&v) {
+                            let c: inputs::Comparison = serde_json::from_value(v).map_err(|e| {
+                                Error::file(
+                                    &path,
+                                    format!("not a `laxity compare --json` result: {e}"),
+                                )
+                            })?;
+                            comparisons.push((Source::of_file(&path, &bytes), c));
+                        } else {
+                            matrices.push(read_matrix_file(&path)?);
+                        }
                     }
                     "csv" => datasets.push(inputs::load_csv(&path, subject.clone())?),
                     "lxs" => {
@@ -1165,6 +1469,9 @@ pub fn cmd_report(mut p: lexopt::Parser) -> Result<()> {
         return Err(Error::new("report: give at least one INPUT file"));
     }
     let mut data = from_inputs(&datasets, &matrices);
+    for (k, (src, c)) in comparisons.iter().enumerate() {
+        add_comparison(&mut data, src, c, &format!("ba-compare-{k}"));
+    }
     for e in &mut data.provenance {
         if let Some((_, d)) = details.iter().find(|(p, _)| *p == e.path) {
             e.detail = format!("{}; {d}", e.detail);
@@ -1222,9 +1529,68 @@ mod tests {
                 },
             ],
             extra: vec![],
+            notes: vec![],
+            measured: (true, true),
         };
         assert_eq!(c.ssd(), vec![Some(3.5), Some(4.5), None]);
         assert_eq!(c.compliance_index(), (Some(1.0), Some(2.0)));
+    }
+
+    #[test]
+    fn one_knee_has_no_ssd_chart_and_its_missing_side_is_not_called_unreached() {
+        let d = ReportData {
+            clinical: vec![ClinicalNumbers {
+                flexion_deg: 60.0,
+                reference_label: "right knee, intact".into(),
+                other_label: "other knee (not in the inputs)".into(),
+                levels: LACHMAN_FORCES_N
+                    .iter()
+                    .map(|&f| ClinicalLevel {
+                        force_n: f,
+                        att_reference_mm: (f < 100.0).then_some(f / 20.0),
+                        att_other_mm: None,
+                    })
+                    .collect(),
+                extra: vec![],
+                notes: vec![],
+                measured: (true, false),
+            }],
+            ..Default::default()
+        };
+        let page = build_page(&d);
+        let figs = page
+            .sections
+            .iter()
+            .flat_map(|s| &s.blocks)
+            .filter(|b| matches!(b, Block::Figure(_)))
+            .count();
+        assert_eq!(figs, 0);
+        let h = html::render(&page);
+        assert!(h.contains("only one knee has a Lachman test at this angle"));
+        // The reference knee did not reach 134 N; the other knee has no test.
+        assert_eq!(h.matches(">not reached<").count(), 1, "{h}");
+        assert_eq!(h.matches(">no test<").count(), 4);
+    }
+
+    #[test]
+    fn what_failed_is_stated_even_beside_other_plots() {
+        let mut d = ReportData {
+            bland_altman: vec![(
+                BlandAltmanPlot {
+                    id: "ba".into(),
+                    points: vec![(1.0, 0.5)],
+                    ..Default::default()
+                },
+                String::new(),
+            )],
+            ..Default::default()
+        };
+        d.missing_reasons.push((
+            "agreement".into(),
+            "S1 at 30°: not personalised: boom".into(),
+        ));
+        let h = html::render(&build_page(&d));
+        assert!(h.contains("Not compared: S1 at 30°: not personalised: boom"));
     }
 
     #[test]
