@@ -91,6 +91,9 @@ pub struct SimConfig {
     pub neutral_hold_s: f64,
     /// Hold at neutral at the start of each test, inside the test (s).
     pub pre_hold_s: f64,
+    /// Position tests also reverse on the load of an uncontrolled axis (not the
+    /// thesis's protocol, which limits the controlled load only; off by default).
+    pub off_axis_load_limit: bool,
 }
 
 impl Default for SimConfig {
@@ -112,6 +115,7 @@ impl Default for SimConfig {
             repair_floor_rel: crate::specimen::REPAIR_FLOOR_REL,
             neutral_hold_s: 1.0,
             pre_hold_s: 0.5,
+            off_axis_load_limit: false,
         }
     }
 }
@@ -151,6 +155,7 @@ impl SimConfig {
             format!("sample_rate_hz={}", self.sample_rate_hz),
             format!("nonlinear={}", self.nonlinear),
             format!("hysteresis={}", self.hysteresis),
+            format!("off_axis_load_limit={}", self.off_axis_load_limit),
             format!(
                 "sensor={}",
                 if self.sensor.is_ideal() {
@@ -374,6 +379,7 @@ fn simulate_one(
             rate_hz: cfg.sample_rate_hz,
             next_sample,
             condition,
+            off_axis_load_limit: cfg.off_axis_load_limit,
         };
         for kind in kinds {
             let label = kind.label();

@@ -409,8 +409,12 @@ fn check_reversals(s: &SimulatedDataset, cfg: &SimConfig) -> Vec<&'static str> {
             .map(|f| sign * f[i])
             .collect();
         let last = cx.len() - 1;
-        // No earlier sample met the load condition on any component.
-        for f in &t.load[n_pre..r.sample] {
+        // With the off-axis option, no earlier sample met the load condition on
+        // any component (without it, the controlled component is checked below).
+        for f in t.load[n_pre..r.sample]
+            .iter()
+            .filter(|_| cfg.off_axis_load_limit)
+        {
             for a in Axis::ALL {
                 let lim = protocol::load_limit(a, &s.dataset.subject.condition);
                 assert!(
@@ -453,6 +457,10 @@ fn check_reversals(s: &SimulatedDataset, cfg: &SimConfig) -> Vec<&'static str> {
                 load,
                 limit,
             } => {
+                if !cfg.off_axis_load_limit {
+                    // The thesis's condition: the load in the controlled direction.
+                    assert_eq!(la, axis, "{}: reversed on the {la} load", t.kind);
+                }
                 assert_eq!(
                     limit,
                     protocol::load_limit(la, &s.dataset.subject.condition)
@@ -515,6 +523,30 @@ fn every_reversal_has_its_reason_and_the_limits_are_honoured() {
     for reason in ["ultimate_pose", "ultimate_load", "ultimate_slope"] {
         assert!(all.contains(&reason), "no `{reason}` reversal in {all:?}");
     }
+    // The optional off-axis limit: some test must stop on an uncontrolled load,
+    // and none may have passed any component's limit before its reversal.
+    let cfg3 = SimConfig {
+        flexion_deg: vec![30.0],
+        sample_rate_hz: 25.0,
+        off_axis_load_limit: true,
+        ..SimConfig::default()
+    };
+    let mut off_axis = 0;
+    for s in run_detailed(&cfg3).unwrap() {
+        check_reversals(&s, &cfg3);
+        off_axis += s
+            .reversals
+            .iter()
+            .filter(|r| match (r.kind, r.reason) {
+                (
+                    TestKind::SingleDof { axis, .. },
+                    ReversalReason::UltimateLoad { axis: la, .. },
+                ) => la != axis,
+                _ => false,
+            })
+            .count();
+    }
+    assert!(off_axis > 0, "no test stopped on an uncontrolled load");
 }
 
 #[test]

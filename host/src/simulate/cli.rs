@@ -28,6 +28,8 @@ Simulate the thesis protocols on a virtual knee and write a session marked `simu
   --hysteresis           add the default hysteresis loops
   --ideal-sensors        no load-cell noise or quantisation, no encoder quantisation
   --pivot-varying-ratio  pivot shift in four lobes with changing A-A/I-E moment ratio
+  --off-axis-load-limit  position tests also reverse when an uncontrolled load reaches 200 N / 20 N·m
+                         (not the thesis's protocol, which limits the controlled load only)
   --member K             population member K (1, 2, ...) instead of the nominal specimen: its matrices
                          are C' = C^1/2 exp(S) C^1/2 (scaled coordinates) at every tabulated angle, one
                          random symmetric S per member drawn from --seed and K only (same knee in every
@@ -143,6 +145,7 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
             Long("hysteresis") => cfg.hysteresis = true,
             Long("ideal-sensors") => cfg.sensor = SensorModel::IDEAL,
             Long("pivot-varying-ratio") => cfg.pivot_varying_ratio = true,
+            Long("off-axis-load-limit") => cfg.off_axis_load_limit = true,
             Long("out") | Short('o') => out = Some(args.value()?.into()),
             Long("csv") => csv = true,
             Long("member") => {

@@ -12,10 +12,14 @@
 //! 2. ultimate load: the measured load on the controlled axis reaches the
 //!    condition's limit: 200 N / 20 N·m intact, reduced after ligament cuts as
 //!    in the thesis (first cut 180 N / 18 N·m: `acl_deficient`; second cut
-//!    144 N / 14 N·m: `acl_pcl_deficient`). *Our addition:* the same limit on
-//!    every other load component (a constrained test loads the other axes
-//!    through the couplings, up to several times the limit with the published
-//!    matrices), recorded with the axis that reached it;
+//!    144 N / 14 N·m: `acl_pcl_deficient`), on the load in the controlled
+//!    direction only, as in the thesis (Ch. 5.2.3). *Optional, off by default*
+//!    ([`Rig::off_axis_load_limit`], `laxity simulate --off-axis-load-limit`):
+//!    the same limit on every other load component, recorded with the axis that
+//!    reached it. A constrained test loads the other axes through the couplings,
+//!    up to several times the limit with the published matrices, so with it on
+//!    most tests stop after a fraction of a millimetre and the fitted matrices
+//!    are poorly determined;
 //! 3. ultimate slope: from 2 s after the start of the motion, the least-squares
 //!    slope of the controlled load against the controlled displacement over the
 //!    previous second differs by more than 20 % from the "linear" slope, taken
@@ -115,7 +119,8 @@ pub enum ReversalReason {
         limit: f64,
     },
     /// A measured load reached the ultimate load: the controlled one (the
-    /// thesis's condition) or, our addition, any other component.
+    /// thesis's condition) or, with [`Rig::off_axis_load_limit`], any other
+    /// component.
     UltimateLoad {
         /// The axis of the load component.
         axis: Axis,
@@ -197,6 +202,9 @@ pub struct Rig<'a> {
     pub next_sample: u64,
     /// Condition (for the load limits).
     pub condition: &'a str,
+    /// Also reverse when an uncontrolled load component reaches its limit (not
+    /// the thesis's protocol; see the module docs).
+    pub off_axis_load_limit: bool,
 }
 
 impl Rig<'_> {
@@ -305,12 +313,14 @@ pub fn position_test(
                 limit: llim,
             });
         }
-        // Our addition: the same limit on every other component, so that no
-        // load on the specimen exceeds the rig's limits (constrained tests
-        // load the uncontrolled axes through the couplings).
-        if let Some(j) =
-            (0..DOF).find(|&j| j != i && fm[j].abs() >= load_limit(Axis::ALL[j], rig.condition))
-        {
+        // Optional: the same limit on every other component, so that no load on
+        // the specimen exceeds the rig's limits (constrained tests load the
+        // uncontrolled axes through the couplings).
+        if let Some(j) = (0..DOF).find(|&j| {
+            rig.off_axis_load_limit
+                && j != i
+                && fm[j].abs() >= load_limit(Axis::ALL[j], rig.condition)
+        }) {
             let a = Axis::ALL[j];
             break rev(ReversalReason::UltimateLoad {
                 axis: a,
