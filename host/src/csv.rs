@@ -43,6 +43,40 @@ pub struct TestGroup {
     pub rows: Vec<Row>,
 }
 
+/// The groups of `path` (CSV or session) as the pipeline's tests, each origin naming the
+/// file, the test number, its kind and flexion, and its first line when it has one.
+pub fn tests_of_groups(groups: &[TestGroup], path: &Path) -> Vec<crate::dataset::TestData> {
+    groups
+        .iter()
+        .enumerate()
+        .map(|(k, g)| crate::dataset::TestData {
+            kind: g.kind,
+            flexion_deg: g.flexion_deg,
+            time_s: g.rows.iter().map(|r| r.time_s).collect(),
+            load: g.rows.iter().map(|r| r.load).collect(),
+            displacement: g.rows.iter().map(|r| r.displacement).collect(),
+            origin: if g.first_line > 0 {
+                format!(
+                    "{}: test {} ({} at {} deg, line {})",
+                    path.display(),
+                    k + 1,
+                    g.kind,
+                    g.flexion_deg,
+                    g.first_line
+                )
+            } else {
+                format!(
+                    "{}: test {} ({} at {} deg)",
+                    path.display(),
+                    k + 1,
+                    g.kind,
+                    g.flexion_deg
+                )
+            },
+        })
+        .collect()
+}
+
 /// Read and validate a plain CSV file.
 pub fn read_csv(path: &Path) -> Result<Vec<TestGroup>> {
     let f =

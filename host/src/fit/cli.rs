@@ -13,24 +13,7 @@ use std::path::{Path, PathBuf};
 pub fn load_input(path: &Path, condition: Option<&str>) -> Result<Dataset> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
     let source = Source::of_file(path, &bytes);
-    let to_tests = |groups: Vec<TestGroup>| -> Vec<TestData> {
-        groups
-            .into_iter()
-            .enumerate()
-            .map(|(k, g)| TestData {
-                kind: g.kind,
-                flexion_deg: g.flexion_deg,
-                time_s: g.rows.iter().map(|r| r.time_s).collect(),
-                load: g.rows.iter().map(|r| r.load).collect(),
-                displacement: g.rows.iter().map(|r| r.displacement).collect(),
-                origin: if g.first_line > 0 {
-                    format!("{}: test {} (line {})", path.display(), k + 1, g.first_line)
-                } else {
-                    format!("{}: test {}", path.display(), k + 1)
-                },
-            })
-            .collect()
-    };
+    let to_tests = |groups: Vec<TestGroup>| crate::csv::tests_of_groups(&groups, path);
     if bytes.starts_with(&session::MAGIC) {
         let s = session::read_session(path)?;
         if let Some(c) = condition {

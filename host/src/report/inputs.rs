@@ -5,7 +5,6 @@
 
 use super::plots::{first_crossing, BlandAltmanPlot, ScatterPlot, SpringFigure, SpringLine};
 use super::{curve_points, knee_label, ClinicalLevel, ClinicalNumbers, LACHMAN_FORCES_N};
-use crate::csv::TestGroup;
 use crate::dataset::{Dataset, MatrixRecord, Source, Subject, TestData};
 use crate::decompose::{Form, Pad};
 use crate::error::{Error, Result};
@@ -14,27 +13,7 @@ use crate::stats::BlandAltman;
 use laxity_shared::units::{nmm_to_nm, rad_to_deg, Axis, TestKind};
 use std::path::Path;
 
-/// Tests of parsed groups (CSV or session), origins naming the file and test number.
-pub fn tests_of_groups(groups: &[TestGroup], path: &Path) -> Vec<TestData> {
-    groups
-        .iter()
-        .enumerate()
-        .map(|(k, g)| TestData {
-            kind: g.kind,
-            flexion_deg: g.flexion_deg,
-            time_s: g.rows.iter().map(|r| r.time_s).collect(),
-            load: g.rows.iter().map(|r| r.load).collect(),
-            displacement: g.rows.iter().map(|r| r.displacement).collect(),
-            origin: format!(
-                "{}: test {} ({} at {} deg)",
-                path.display(),
-                k + 1,
-                g.kind,
-                g.flexion_deg
-            ),
-        })
-        .collect()
-}
+pub use crate::csv::tests_of_groups;
 
 /// A session file as a dataset; the provenance detail names the device.
 pub fn load_session(path: &Path) -> Result<(Dataset, String)> {
