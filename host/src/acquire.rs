@@ -13,6 +13,7 @@ use crate::session::{DeviceInfo, SessionHeader, SessionWriter};
 use laxity_shared::framing::{self, DecodeStats, Decoder, SeqTracker};
 use laxity_shared::protocol::{
     check_hello, Command, DeviceMsg, Event, Hello, HostMsg, NakReason, Sample, TimedEvent,
+    VersionMismatch, PROTOCOL_VERSION, SCHEMA_FINGERPRINT,
 };
 use laxity_shared::units::TestKind;
 use std::collections::{HashMap, VecDeque};
@@ -240,6 +241,8 @@ pub fn handshake<L: Read + Write>(
     let mut rx = Vec::new();
     let mut tx = Vec::new();
     let mut decoder = Decoder::<DeviceMsg>::new();
+    // The raw bytes of the frame being received (for `peek_foreign_hello`).
+    let mut frame = Vec::with_capacity(framing::MAX_ENCODED_LEN + 1);
     let mut buf = [0u8; 4096];
     let mut last_ask: Option<Instant> = None;
     loop {
@@ -263,15 +266,33 @@ pub fn handshake<L: Read + Write>(
                     )));
                 }
                 rx.extend_from_slice(&buf[..n]);
-                let mut hello = None;
-                decoder.feed(&buf[..n], |r| {
-                    if let Ok(DeviceMsg::Hello(h)) = r {
-                        hello = Some(h);
+                for &b in &buf[..n] {
+                    if b != 0 && frame.len() <= framing::MAX_ENCODED_LEN {
+                        frame.push(b);
                     }
-                });
-                if let Some(h) = hello {
-                    check_hello(&h).map_err(|m| Error::new(format!("{port_name}: {m}")))?;
-                    return Ok((h, rx, tx));
+                    let r = decoder.push(b);
+                    if b == 0 {
+                        let raw = std::mem::take(&mut frame);
+                        match r {
+                            Some(Ok(DeviceMsg::Hello(h))) => {
+                                check_hello(&h)
+                                    .map_err(|m| Error::new(format!("{port_name}: {m}")))?;
+                                return Ok((h, rx, tx));
+                            }
+                            // A valid frame this build cannot decode: a Hello of
+                            // another protocol version still names its version.
+                            Some(Err(framing::FrameError::Decode)) => {
+                                if let Some(device) = peek_foreign_hello(&raw) {
+                                    let m = VersionMismatch {
+                                        device,
+                                        host: (PROTOCOL_VERSION, SCHEMA_FINGERPRINT),
+                                    };
+                                    return Err(Error::new(format!("{port_name}: {m}")));
+                                }
+                            }
+                            _ => {}
+                        }
+                    }
                 }
             }
             ReadResult::Nothing => {}
@@ -290,6 +311,64 @@ pub fn handshake<L: Read + Write>(
             )));
         }
     }
+}
+
+/// COBS-decode one frame (terminator removed); `None` if it is not valid COBS.
+fn cobs_decode(enc: &[u8]) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(enc.len());
+    let mut i = 0;
+    while i < enc.len() {
+        let code = usize::from(enc[i]);
+        if code == 0 {
+            return None;
+        }
+        let end = i + code;
+        if end > enc.len() {
+            return None;
+        }
+        out.extend_from_slice(&enc[i + 1..end]);
+        i = end;
+        if code < 0xff && i < enc.len() {
+            out.push(0);
+        }
+    }
+    Some(out)
+}
+
+/// A postcard varint (LEB128) of at most `max_bytes` bytes from the front of `b`.
+fn varint(b: &mut &[u8], max_bytes: usize) -> Option<u64> {
+    let mut v = 0u64;
+    for i in 0..max_bytes {
+        let (&x, rest) = b.split_first()?;
+        *b = rest;
+        v |= u64::from(x & 0x7f) << (7 * i);
+        if x & 0x80 == 0 {
+            return Some(v);
+        }
+    }
+    None
+}
+
+/// The `(protocol_version, schema_fingerprint)` of a frame that passed its CRC
+/// but is not a message of this build, if it is a `Hello` of another version.
+///
+/// This relies on the one layout every protocol version keeps (so that a host
+/// can always name the version it is talking to): `DeviceMsg::Hello` is variant
+/// 0, and `Hello` starts with `protocol_version: u16, schema_fingerprint: u64`
+/// (postcard varints). Anything else gives `None`.
+fn peek_foreign_hello(raw: &[u8]) -> Option<(u16, u64)> {
+    let payload = cobs_decode(raw)?;
+    let (body, crc) = payload.split_at(payload.len().checked_sub(framing::CRC_LEN)?);
+    if framing::CRC.checksum(body) != u32::from_le_bytes(crc.try_into().ok()?) {
+        return None;
+    }
+    let mut b = body;
+    if varint(&mut b, 5)? != 0 {
+        return None;
+    }
+    let version = u16::try_from(varint(&mut b, 3)?).ok()?;
+    let fingerprint = varint(&mut b, 10)?;
+    Some((version, fingerprint))
 }
 
 /// Record a session from `link`.
@@ -623,5 +702,86 @@ pub fn event_text(e: &Event) -> String {
         Event::SensorFault { sensor, kind } => format!("FAULT {sensor:?}: {kind:?}"),
         Event::TareDone { samples } => format!("tare done ({samples} samples)"),
         Event::FramesDropped { count } => format!("device dropped {count} frames"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use laxity_shared::protocol::{text, Status};
+    use proptest::prelude::*;
+    use serde::Serialize;
+
+    fn frame<T: Serialize>(m: &T) -> Vec<u8> {
+        let mut buf = [0u8; framing::MAX_FRAME_LEN];
+        let n = framing::encode(m, &mut buf).unwrap();
+        assert_eq!(buf[n - 1], 0);
+        buf[..n - 1].to_vec()
+    }
+
+    fn hello(version: u16, fingerprint: u64) -> Hello {
+        Hello {
+            protocol_version: version,
+            schema_fingerprint: fingerprint,
+            firmware_version: text("9.9.9"),
+            build_hash: text("cafe"),
+            board: text("b"),
+            device_serial: text("S"),
+            calibration_id: 1,
+            geometry_id: 2,
+            sample_rate_hz: 1000,
+        }
+    }
+
+    /// A `Hello` of a hypothetical later protocol: same first two fields, then
+    /// a different layout (this build's decoder rejects it).
+    #[derive(Serialize)]
+    enum FutureMsg {
+        Hello {
+            protocol_version: u16,
+            schema_fingerprint: u64,
+            extra: [u32; 3],
+            name: String,
+        },
+    }
+
+    proptest! {
+        /// Our small COBS decoder inverts the framing encoder on arbitrary samples.
+        #[test]
+        fn cobs_decode_inverts_framing(seq in any::<u32>(), t in any::<u64>(), counts in proptest::array::uniform6(any::<i32>()), v in proptest::array::uniform6(any::<f32>()), st in any::<u32>()) {
+            let m = DeviceMsg::Sample(Sample { seq, t_us: t, bridge_counts: counts, encoder_counts: [0, 1, 255, 256, 16383, 7], load: v, displacement: v, status: Status(st) });
+            let payload = cobs_decode(&frame(&m)).unwrap();
+            let back: DeviceMsg = framing::decode_payload(&payload).unwrap();
+            // Compare the frames, not the values: NaN != NaN.
+            prop_assert_eq!(frame(&back), frame(&m));
+        }
+
+        /// Whatever version and fingerprint a foreign Hello carries are read back.
+        #[test]
+        fn foreign_hello_versions_are_read(version in any::<u16>(), fp in any::<u64>(), extra in any::<[u32; 3]>()) {
+            let raw = frame(&FutureMsg::Hello { protocol_version: version, schema_fingerprint: fp, extra, name: "future firmware".into() });
+            prop_assert!(framing::decode_payload::<DeviceMsg>(&cobs_decode(&raw).unwrap()).is_err());
+            prop_assert_eq!(peek_foreign_hello(&raw), Some((version, fp)));
+        }
+    }
+
+    #[test]
+    fn peek_reads_this_builds_hello_and_nothing_else() {
+        let raw = frame(&DeviceMsg::Hello(hello(
+            PROTOCOL_VERSION,
+            SCHEMA_FINGERPRINT,
+        )));
+        assert_eq!(
+            peek_foreign_hello(&raw),
+            Some((PROTOCOL_VERSION, SCHEMA_FINGERPRINT))
+        );
+        let sample = frame(&DeviceMsg::Ack { id: 3 });
+        assert_eq!(peek_foreign_hello(&sample), None);
+        let mut bad = raw.clone();
+        let i = bad.len() / 2;
+        bad[i] = if bad[i] == 1 { 2 } else { 1 };
+        assert_eq!(peek_foreign_hello(&bad), None, "CRC must be checked");
+        assert_eq!(peek_foreign_hello(&[]), None);
+        assert_eq!(cobs_decode(&[5, 1]), None, "code runs past the end");
     }
 }

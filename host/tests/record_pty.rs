@@ -8,7 +8,7 @@ use common::{Device, Script};
 use laxity_host::acquire::{self, Control, RecordOptions, StopReason};
 use laxity_host::inspect::{summarize, test_groups};
 use laxity_host::session::{read_session, Origin, SessionHeader};
-use laxity_shared::protocol::{Command, DeviceMsg};
+use laxity_shared::protocol::{self, Command, DeviceMsg};
 use laxity_shared::units::{Side, TestKind};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -210,7 +210,52 @@ fn protocol_mismatch_is_refused_naming_both_versions_and_writes_nothing() {
     .to_string();
     dev.hang_up.store(true, Ordering::SeqCst);
     dev.join();
-    assert!(e.contains("version 99") && e.contains("version 1 "), "{e}");
+    let host = format!("this host speaks version {} ", protocol::PROTOCOL_VERSION);
+    assert!(
+        e.contains("device speaks version 99 ") && e.contains(&host),
+        "{e}"
+    );
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A later firmware whose `Hello` no longer decodes in this build is still
+/// refused by name: its version and fingerprint are read from the frame.
+#[test]
+fn protocol_mismatch_with_a_new_hello_layout_names_both_versions() {
+    let dir = tmpdir("future");
+    let fp = 0x0123_4567_89ab_cdef_u64;
+    let dev = common::start(Script {
+        samples: 10,
+        future_hello: Some((2, fp)),
+        disconnect_at_end: false,
+        ..Script::default()
+    });
+    let mut port = open(&dev);
+    let (_tx, rx) = mpsc::channel();
+    let stop = AtomicBool::new(false);
+    let out = dir.join("s.lxs");
+    let e = acquire::record(
+        &mut port,
+        &options(&dev, out.clone()),
+        &rx,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    dev.hang_up.store(true, Ordering::SeqCst);
+    dev.join();
+    let host = format!(
+        "this host speaks version {} (schema {:016x})",
+        protocol::PROTOCOL_VERSION,
+        protocol::SCHEMA_FINGERPRINT
+    );
+    assert!(
+        e.contains("device speaks version 2 (schema 0123456789abcdef)") && e.contains(&host),
+        "{e}"
+    );
+    assert!(!e.contains('\n'));
     assert!(!out.exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }

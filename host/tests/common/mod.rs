@@ -39,6 +39,13 @@ pub struct Script {
     pub silent: bool,
     /// Refuse `StartStream` with `NakReason::RateUnsupported`.
     pub nak_stream: bool,
+    /// Answer `GetInfo` with a `Hello` of another protocol layout: this version
+    /// and fingerprint first (the layout every version keeps), then fields this
+    /// build does not know, so the frame does not decode here.
+    pub future_hello: Option<(u16, u64)>,
+    /// Send samples at this rate (Hz, device time = wall time) instead of as
+    /// fast as the link takes them.
+    pub pace_hz: Option<u32>,
 }
 
 impl Default for Script {
@@ -54,6 +61,8 @@ impl Default for Script {
             batch: 10,
             silent: false,
             nak_stream: false,
+            future_hello: None,
+            pace_hz: None,
         }
     }
 }
@@ -133,7 +142,18 @@ pub fn sample(seq: u32, test: bool) -> Sample {
     }
 }
 
-fn frame(msg: &DeviceMsg) -> Vec<u8> {
+/// The `Hello` of a hypothetical later protocol (see [`Script::future_hello`]).
+#[derive(serde::Serialize)]
+enum FutureMsg {
+    Hello {
+        protocol_version: u16,
+        schema_fingerprint: u64,
+        features: [u32; 4],
+        name: String,
+    },
+}
+
+fn frame<T: serde::Serialize>(msg: &T) -> Vec<u8> {
     let mut buf = [0u8; framing::MAX_FRAME_LEN];
     let n = framing::encode(msg, &mut buf).unwrap();
     buf[..n].to_vec()
@@ -256,6 +276,8 @@ fn run(
 ) {
     let mut dec = Decoder::<HostMsg>::new();
     let mut streaming = false;
+    // Wall time of the first sample and its sequence number (for `pace_hz`).
+    let mut paced_from: Option<(Instant, u32)> = None;
     let mut test: Option<(laxity_shared::units::TestKind, f32)> = None;
     let mut seq: u32 = 0;
     let mut buf = [0u8; 1024];
@@ -281,9 +303,17 @@ fn run(
             }
             let t_us = 1000 * u64::from(seq);
             match cmd {
-                Command::GetInfo => {
-                    out.extend(frame(&DeviceMsg::Hello(hello(script.protocol_version))))
-                }
+                Command::GetInfo => match script.future_hello {
+                    Some((protocol_version, schema_fingerprint)) => {
+                        out.extend(frame(&FutureMsg::Hello {
+                            protocol_version,
+                            schema_fingerprint,
+                            features: [1, 2, 3, 4],
+                            name: "laxity firmware of the future".into(),
+                        }))
+                    }
+                    None => out.extend(frame(&DeviceMsg::Hello(hello(script.protocol_version)))),
+                },
                 Command::StartStream { .. } if script.nak_stream => {
                     out.extend(frame(&DeviceMsg::Nak {
                         id,
@@ -292,6 +322,7 @@ fn run(
                 }
                 Command::StartStream { .. } => {
                     streaming = true;
+                    paced_from = Some((Instant::now(), seq));
                     out.extend(frame(&DeviceMsg::Ack { id }));
                 }
                 Command::StopStream => {
@@ -329,7 +360,14 @@ fn run(
             }
         }
         if streaming {
-            for _ in 0..script.batch {
+            let n_now = match (script.pace_hz, paced_from) {
+                (Some(hz), Some((t0, s0))) => {
+                    let due = s0 as u64 + (t0.elapsed().as_secs_f64() * f64::from(hz)) as u64;
+                    due.saturating_sub(u64::from(seq)).min(u64::from(u32::MAX)) as u32
+                }
+                _ => script.batch,
+            };
+            for _ in 0..n_now {
                 if seq >= script.samples {
                     break;
                 }
