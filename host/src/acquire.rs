@@ -143,8 +143,9 @@ impl StopReason {
 pub struct LiveState {
     /// Host time since streaming started.
     pub elapsed: Duration,
-    /// Sample rate over the last second, from device time stamps (Hz).
-    pub rate_hz: f64,
+    /// Sample rate received over the last second, from device time stamps (Hz);
+    /// `None` until a full second of samples has arrived (not yet measured).
+    pub rate_hz: Option<f64>,
     /// Frame counts (ok, CRC, undecodable, oversize, truncated, bytes).
     pub frames: DecodeStats,
     /// Sample sequence accounting (received, lost, gaps, restarts).
@@ -591,7 +592,7 @@ impl Rec {
                     Some((t, us, n)) if now.duration_since(t) >= Duration::from_secs(1) => {
                         let dt = s.t_us.saturating_sub(us) as f64 * 1e-6;
                         if dt > 0.0 {
-                            self.state.rate_hz = (self.state.seq.received - n) as f64 / dt;
+                            self.state.rate_hz = Some((self.state.seq.received - n) as f64 / dt);
                         }
                         self.rate_window = Some((now, s.t_us, self.state.seq.received));
                     }

@@ -340,65 +340,84 @@ mod imp {
             .collect())
     }
 
-    /// A text progress bar on stderr.
-    struct Bar {
-        op: Option<ProgressOperation>,
-        total: u64,
+    /// A text progress bar (on stderr when flashing). Each operation (erase,
+    /// program, verify, fill) gets its own bar scaled by the total probe-rs
+    /// announces for it (bytes), else by the image's flash bytes.
+    pub struct Bar {
+        /// Totals announced per operation (bytes), indexed by [`op_index`].
+        totals: [Option<u64>; 4],
+        /// Fallback total (bytes): the image's flash bytes.
+        fallback: u64,
+        /// Bytes done in the current operation.
         done: u64,
     }
 
+    fn op_index(op: ProgressOperation) -> usize {
+        match op {
+            ProgressOperation::Fill => 0,
+            ProgressOperation::Erase => 1,
+            ProgressOperation::Program => 2,
+            ProgressOperation::Verify => 3,
+        }
+    }
+
+    fn op_name(op: ProgressOperation) -> &'static str {
+        ["fill", "erase", "program", "verify"][op_index(op)]
+    }
+
     impl Bar {
-        fn event(&mut self, e: ProgressEvent) {
-            let mut err = std::io::stderr().lock();
+        /// A bar for an image of `flash_bytes` bytes.
+        pub fn new(flash_bytes: u64) -> Self {
+            Self {
+                totals: [None; 4],
+                fallback: flash_bytes,
+                done: 0,
+            }
+        }
+
+        /// Draw the effect of one probe-rs event on `out`.
+        pub fn event(&mut self, e: ProgressEvent, out: &mut impl Write) {
             match e {
-                ProgressEvent::AddProgressBar { .. } => {}
-                ProgressEvent::Started(op) => {
-                    self.op = Some(op);
-                    self.done = 0;
+                ProgressEvent::AddProgressBar { operation, total } => {
+                    self.totals[op_index(operation)] = total;
                 }
+                ProgressEvent::Started(_) => self.done = 0,
                 ProgressEvent::Progress {
                     operation, size, ..
                 } => {
-                    self.op = Some(operation);
                     self.done += size;
-                    let frac = if self.total > 0 {
-                        (self.done as f64 / self.total as f64).min(1.0)
+                    let total = self.totals[op_index(operation)]
+                        .filter(|t| *t > 0)
+                        .unwrap_or(self.fallback);
+                    let frac = if total > 0 {
+                        (self.done as f64 / total as f64).min(1.0)
                     } else {
                         0.0
                     };
                     let n = (frac * 30.0) as usize;
                     let _ = write!(
-                        err,
-                        "\r{:<8} [{}{}] {:5.1}%  {:.1} KiB",
-                        format!("{operation:?}").to_lowercase(),
+                        out,
+                        "\r{:<8} [{}{}] {:5.1}%  {:.1} of {:.1} KiB",
+                        op_name(operation),
                         "#".repeat(n),
                         ".".repeat(30 - n),
                         frac * 100.0,
-                        self.done as f64 / 1024.0
+                        self.done as f64 / 1024.0,
+                        total as f64 / 1024.0
                     );
                 }
                 ProgressEvent::Finished(op) => {
-                    let _ = writeln!(
-                        err,
-                        "\r{:<8} done{:40}",
-                        format!("{op:?}").to_lowercase(),
-                        ""
-                    );
+                    let _ = writeln!(out, "\r{:<8} done{:50}", op_name(op), "");
                 }
                 ProgressEvent::Failed(op) => {
-                    let _ = writeln!(
-                        err,
-                        "\r{:<8} FAILED{:40}",
-                        format!("{op:?}").to_lowercase(),
-                        ""
-                    );
+                    let _ = writeln!(out, "\r{:<8} FAILED{:50}", op_name(op), "");
                 }
                 ProgressEvent::DiagnosticMessage { message } => {
-                    let _ = writeln!(err, "\r{message}");
+                    let _ = writeln!(out, "\r{message}");
                 }
                 _ => {}
             }
-            let _ = err.flush();
+            let _ = out.flush();
         }
     }
 
@@ -429,14 +448,10 @@ mod imp {
         )
         .map_err(|e| Error::new(format!("cannot attach to {chip}: {e}")))?;
         let flash_bytes: u64 = segs.iter().map(|s| s.filesz).sum();
-        let mut bar = Bar {
-            op: None,
-            total: flash_bytes,
-            done: 0,
-        };
+        let mut bar = Bar::new(flash_bytes);
         let mut opts = DownloadOptions::default();
         opts.verify = true;
-        opts.progress = FlashProgress::new(|e| bar.event(e));
+        opts.progress = FlashProgress::new(|e| bar.event(e, &mut std::io::stderr().lock()));
         download_file_with_options(&mut session, elf, ElfLoader(ElfOptions::default()), opts)
             .map_err(|e| Error::file(elf, format!("flashing failed: {e}")))?;
         let mut core = session
@@ -464,7 +479,7 @@ mod imp {
 }
 
 #[cfg(feature = "flash")]
-pub use imp::memory_map;
+pub use imp::{memory_map, Bar};
 
 #[cfg(test)]
 mod tests {
@@ -572,5 +587,68 @@ mod tests {
             );
         }
         assert!(memory_map("NOPE123").is_err());
+    }
+
+    #[cfg(feature = "flash")]
+    #[test]
+    fn progress_bar_follows_each_operation_total() {
+        use probe_rs::flashing::{ProgressEvent as E, ProgressOperation as Op};
+        let mut bar = Bar::new(4096);
+        let mut out = Vec::new();
+        let ms = std::time::Duration::from_millis(1);
+        bar.event(
+            E::AddProgressBar {
+                operation: Op::Erase,
+                total: Some(16384),
+            },
+            &mut out,
+        );
+        bar.event(
+            E::AddProgressBar {
+                operation: Op::Program,
+                total: None,
+            },
+            &mut out,
+        );
+        bar.event(E::Started(Op::Erase), &mut out);
+        bar.event(
+            E::Progress {
+                operation: Op::Erase,
+                size: 4096,
+                time: ms,
+            },
+            &mut out,
+        );
+        bar.event(
+            E::Progress {
+                operation: Op::Erase,
+                size: 12288,
+                time: ms,
+            },
+            &mut out,
+        );
+        bar.event(E::Finished(Op::Erase), &mut out);
+        // Program has no announced total: the image size (4096 bytes) scales it.
+        bar.event(E::Started(Op::Program), &mut out);
+        bar.event(
+            E::Progress {
+                operation: Op::Program,
+                size: 1024,
+                time: ms,
+            },
+            &mut out,
+        );
+        bar.event(E::Failed(Op::Program), &mut out);
+        let t = String::from_utf8(out).unwrap();
+        let frames: Vec<&str> = t.split(['\r', '\n']).filter(|l| !l.is_empty()).collect();
+        assert!(
+            frames[0]
+                .starts_with("erase    [#######.......................]  25.0%  4.0 of 16.0 KiB"),
+            "{t:?}"
+        );
+        assert!(frames[1].contains(" 100.0%  16.0 of 16.0 KiB"), "{t:?}");
+        assert!(frames[2].starts_with("erase    done"), "{t:?}");
+        assert!(frames[3].contains("  25.0%  1.0 of 4.0 KiB"), "{t:?}");
+        assert!(frames[4].starts_with("program  FAILED"), "{t:?}");
     }
 }

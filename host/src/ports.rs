@@ -121,3 +121,46 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_shows_usb_ids_and_serial() {
+        let ports = [
+            PortInfo {
+                path: "/dev/ttyACM0".into(),
+                kind: "usb",
+                vid: Some(0x0483),
+                pid: Some(0x5740),
+                serial_number: Some("LX-0042".into()),
+                manufacturer: Some("laxity".into()),
+                product: Some("knee rig".into()),
+            },
+            PortInfo {
+                path: "/dev/ttyS0".into(),
+                kind: "unknown",
+                vid: None,
+                pid: None,
+                serial_number: None,
+                manufacturer: None,
+                product: None,
+            },
+        ];
+        let t = format_table(&ports);
+        let lines: Vec<&str> = t.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "/dev/ttyACM0  usb  0483:5740  serial LX-0042  laxity knee rig",
+                "/dev/ttyS0  unknown"
+            ]
+        );
+        let j = serde_json::to_value(&ports[0]).unwrap();
+        assert_eq!(j["vid"], 0x0483);
+        assert_eq!(j["pid"], 0x5740);
+        assert_eq!(j["serial_number"], "LX-0042");
+        assert!(format_table(&[]).contains("no serial ports found"));
+    }
+}

@@ -287,12 +287,17 @@ impl View {
     }
 }
 
+/// The measured sample rate, or why there is none yet.
+fn rate_text(r: Option<f64>) -> String {
+    r.map_or("measuring".into(), |r| format!("{r:.1} Hz"))
+}
+
 /// One-line status (non-terminal output and logs).
 pub fn status_line(s: &LiveState) -> String {
     format!(
-        "t={:.1} s  rate {:.1} Hz  samples {}  lost {} ({} gaps)  corrupt frames {}  limits {}  faults {}{}{}",
+        "t={:.1} s  rate {}  samples {}  lost {} ({} gaps)  corrupt frames {}  limits {}  faults {}{}{}",
         s.elapsed.as_secs_f64(),
-        s.rate_hz,
+        rate_text(s.rate_hz),
         s.seq.received,
         s.seq.lost,
         s.seq.gaps,
@@ -320,8 +325,8 @@ pub fn render(s: &LiveState, port: &str, out: &Path) -> String {
         }
     );
     t.push_str(&format!(
-        "rate {:.1} Hz  samples {}  lost {} in {} gaps  corrupt frames {}  limit events {}  faults {}\n",
-        s.rate_hz,
+        "rate {}  samples {}  lost {} in {} gaps  corrupt frames {}  limit events {}  faults {}\n",
+        rate_text(s.rate_hz),
         s.seq.received,
         s.seq.lost,
         s.seq.gaps,
@@ -415,6 +420,15 @@ mod tests {
             t.contains("test: AP+ at 30.0 deg flexion, 42 samples"),
             "{t}"
         );
+        // No rate is shown before one was measured.
+        assert!(t.contains("rate measuring "), "{t}");
+        assert!(status_line(&s).contains("rate measuring "));
+        let s = LiveState {
+            rate_hz: Some(999.5),
+            ..s
+        };
+        assert!(render(&s, "p", Path::new("o")).contains("rate 999.5 Hz "));
+        assert!(status_line(&s).contains("rate 999.5 Hz "));
     }
 
     #[test]

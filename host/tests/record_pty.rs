@@ -105,6 +105,11 @@ fn corruption_drops_stall_and_disconnect_are_counted_exactly() {
     );
     assert_eq!(outcome.state.seq.lost, n_lost);
     assert_eq!(outcome.state.seq.received, ledger.intact.len() as u64);
+    // The live rate comes from device time stamps (1 ms apart here), not from
+    // the wall clock: the stall made the window longer than a second of wall
+    // time, and the samples lost in it can only lower the received rate.
+    let rate = outcome.state.rate_hz.expect("rate measured after > 1 s");
+    assert!((950.0..=1000.0).contains(&rate), "{rate} Hz");
 
     // The file holds every intact frame, and the same counts come out of it.
     let s = read_session(&out).expect("session readable");
