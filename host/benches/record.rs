@@ -6,6 +6,10 @@
 //!    fast as the pty allows, `acquire::record` reading, decoding and writing the
 //!    session.
 //! 3. Reading a session back (chunk CRCs + frame decoding).
+//! 4. `kill -9` recovery: a real `laxity record` process killed at random moments
+//!    while a fake device streams at a paced 1000 Hz; how much read data was not
+//!    yet in the file (the flush bound says < 100 ms), and whether anything on
+//!    disk before the kill went missing (it must not).
 //!
 //! Reported: frames/s, MB/s, wire and disk bytes per sample, and the headroom
 //! over 921600 baud (≈ 92 kB/s) and USB full speed (≈ 1 MB/s).
@@ -156,5 +160,101 @@ fn main() {
         outcome.state.max_flush_delay.as_secs_f64() * 1e3
     );
     println!("  (the pty and the fake device share the 2 cores with the recorder: a lower bound)");
+
+    // 4. kill -9 recovery.
+    kill9_recovery(&dir, 20);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Samples in a (possibly live or torn) session file, in order; empty if unreadable.
+fn seqs_in(path: &std::path::Path) -> Vec<u32> {
+    read_session(path)
+        .map(|s| s.samples().map(|x| x.seq).collect())
+        .unwrap_or_default()
+}
+
+/// `kill -9` of a real `laxity record` process recording a device paced at
+/// 1000 Hz, at pseudo-random moments. Per trial: samples on disk just before
+/// the kill (must all survive), samples recovered after it, and the samples the
+/// recorder had read from the port but not yet written (its only loss: the
+/// bytes still in the pty are read back and the first unread sample located).
+fn kill9_recovery(dir: &std::path::Path, trials: u32) {
+    use std::process::{Command, Stdio};
+    let mut rng: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut worst_unsaved = 0u32;
+    let mut total_unsaved = 0u64;
+    let mut torn = 0;
+    let mut max_torn_bytes = 0u64;
+    let mut flushed_lost = 0usize;
+    let mut ok = 0;
+    for trial in 0..trials {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let extra_ms = 200 + (rng >> 33) % 300; // kill 200..500 ms after 500 samples are on disk
+        let dev = common::start(common::Script {
+            samples: u32::MAX,
+            disconnect_at_end: false,
+            pace_hz: Some(1000),
+            ..common::Script::default()
+        });
+        let out = dir.join(format!("kill9-{trial}.lxs"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_laxity"))
+            .args(["record", "--port", &dev.path, "--out"])
+            .arg(&out)
+            .args(["--subject", "b", "--side", "left", "--condition", "bench"])
+            .args(["--stall-timeout", "600", "--key-file"])
+            .arg(dir.join("bench.key"))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn laxity record");
+        let t = Instant::now();
+        while seqs_in(&out).len() < 500 && t.elapsed() < Duration::from_secs(60) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        std::thread::sleep(Duration::from_millis(extra_ms));
+        let before = seqs_in(&out).len();
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        let first_unread = dev.first_unread_sample(Duration::from_secs(2));
+        dev.hang_up.store(true, std::sync::atomic::Ordering::SeqCst);
+        dev.join();
+        let s = match read_session(&out) {
+            Ok(s) => s,
+            Err(e) => {
+                println!("  trial {trial}: session unreadable after kill -9: {e}");
+                continue;
+            }
+        };
+        let seqs: Vec<u32> = s.samples().map(|x| x.seq).collect();
+        if seqs.len() < before {
+            flushed_lost += 1;
+        }
+        let (Some(q), Some(&last)) = (first_unread, seqs.last()) else {
+            println!("  trial {trial}: no unread sample found in the pty");
+            continue;
+        };
+        // Samples last+1 .. q-1 were read by the recorder but not saved.
+        let unsaved = q.saturating_sub(last + 1);
+        worst_unsaved = worst_unsaved.max(unsaved);
+        total_unsaved += u64::from(unsaved);
+        if s.damage.torn_tail_bytes > 0 {
+            torn += 1;
+            max_torn_bytes = max_torn_bytes.max(s.damage.torn_tail_bytes);
+        }
+        ok += 1;
+    }
+    println!(
+        "kill -9 of `laxity record` at a 1000 Hz paced device, {trials} trials ({ok} measured):"
+    );
+    println!(
+        "  samples on disk just before the kill and missing after it: {flushed_lost} trials (must be 0)"
+    );
+    println!(
+        "  read from the port but not yet written when killed: at most {worst_unsaved} samples = {worst_unsaved} ms of data, mean {:.1} (bound: 100 ms)",
+        total_unsaved as f64 / f64::from(ok.max(1))
+    );
+    println!("  torn last chunk in {torn} trials (largest {max_torn_bytes} bytes), reported, everything before it recovered");
 }

@@ -9,7 +9,7 @@
 //! kept live and exactly (`laxity_shared::framing`).
 
 use crate::error::{Error, Result};
-use crate::session::{DeviceInfo, SessionHeader, SessionWriter};
+use crate::session::{DeviceInfo, FrameDecoder, SessionHeader, SessionWriter};
 use laxity_shared::framing::{self, DecodeStats, Decoder, SeqTracker};
 use laxity_shared::protocol::{
     check_hello, Command, DeviceMsg, Event, Hello, HostMsg, NakReason, Sample, TimedEvent,
@@ -396,7 +396,7 @@ pub fn record<L: Read + Write>(
 
     let mut rec = Rec {
         state: LiveState::default(),
-        decoder: Decoder::new(),
+        decoder: FrameDecoder::new(),
         pending: HashMap::new(),
         next_id: 1,
         rate_window: None,
@@ -538,7 +538,7 @@ pub fn record<L: Read + Write>(
 /// Mutable recording state shared by the loop and the helpers.
 struct Rec {
     state: LiveState,
-    decoder: Decoder<DeviceMsg>,
+    decoder: FrameDecoder,
     pending: HashMap<u16, Command>,
     next_id: u16,
     /// Host instant, device time (µs) and sample count at the start of the rate window.
@@ -572,7 +572,7 @@ impl Rec {
                 msgs.push(m);
             }
         });
-        self.state.frames = *self.decoder.stats();
+        self.state.frames = self.decoder.stats();
         for m in msgs {
             self.on_msg(m);
         }

@@ -82,10 +82,11 @@ pub fn cmd_export(mut args: lexopt::Parser) -> Result<()> {
     if !s.damage.is_clean() {
         let d = &s.damage;
         eprintln!(
-            "laxity: warning: {}: {} samples lost, {} corrupt frames, {} corrupt chunks, torn tail {} bytes{}",
+            "laxity: warning: {}: {} samples lost, {} corrupt frames, {} truncated frames, {} corrupt chunks, torn tail {} bytes{}",
             file.display(),
             d.samples.lost,
-            d.frames.rejected(),
+            crate::record::corrupt_frames(&d.frames),
+            d.frames.truncated,
             d.corrupt_chunks,
             d.torn_tail_bytes,
             if d.clean_end { "" } else { ", not closed cleanly" }

@@ -7,6 +7,7 @@ use crate::acquire::{self, Control, LiveState, RecordOptions, StopReason};
 use crate::error::{Error, Result};
 use crate::pseudonym;
 use crate::session::{Origin, SessionHeader};
+use laxity_shared::framing::DecodeStats;
 use laxity_shared::protocol::Status;
 use laxity_shared::units::{Axis, Side};
 use std::io::{IsTerminal, Write};
@@ -236,12 +237,13 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
     let outcome = acquire::record(&mut link, &opts, &rx, &STOP, &mut |s| view.draw(s))?;
     let s = &outcome.state;
     let summary = format!(
-        "session saved to {} ({} samples, {} lost in {} gaps, {} corrupt frames, {} bytes, {:.1} s)",
+        "session saved to {} ({} samples, {} lost in {} gaps, {} corrupt frames{}, {} bytes, {:.1} s)",
         outcome.path.display(),
         s.seq.received,
         s.seq.lost,
         s.seq.gaps,
-        s.frames.rejected(),
+        corrupt_frames(&s.frames),
+        cut_text(&s.frames),
         s.session_bytes,
         s.elapsed.as_secs_f64()
     );
@@ -287,6 +289,20 @@ impl View {
     }
 }
 
+/// Frames that failed their check on the link (CRC, undecodable, oversize).
+pub fn corrupt_frames(f: &DecodeStats) -> u64 {
+    f.crc_errors + f.decode_errors + f.oversize
+}
+
+/// `" (+N cut)"` when pieces of frames were cut by the start of the stream.
+fn cut_text(f: &DecodeStats) -> String {
+    if f.truncated > 0 {
+        format!(" (+{} cut at the start)", f.truncated)
+    } else {
+        String::new()
+    }
+}
+
 /// The measured sample rate, or why there is none yet.
 fn rate_text(r: Option<f64>) -> String {
     r.map_or("measuring".into(), |r| format!("{r:.1} Hz"))
@@ -295,13 +311,14 @@ fn rate_text(r: Option<f64>) -> String {
 /// One-line status (non-terminal output and logs).
 pub fn status_line(s: &LiveState) -> String {
     format!(
-        "t={:.1} s  rate {}  samples {}  lost {} ({} gaps)  corrupt frames {}  limits {}  faults {}{}{}",
+        "t={:.1} s  rate {}  samples {}  lost {} ({} gaps)  corrupt frames {}{}  limits {}  faults {}{}{}",
         s.elapsed.as_secs_f64(),
         rate_text(s.rate_hz),
         s.seq.received,
         s.seq.lost,
         s.seq.gaps,
-        s.frames.rejected(),
+        corrupt_frames(&s.frames),
+        cut_text(&s.frames),
         s.limit_events,
         s.faults,
         s.active_test
@@ -325,12 +342,13 @@ pub fn render(s: &LiveState, port: &str, out: &Path) -> String {
         }
     );
     t.push_str(&format!(
-        "rate {}  samples {}  lost {} in {} gaps  corrupt frames {}  limit events {}  faults {}\n",
+        "rate {}  samples {}  lost {} in {} gaps  corrupt frames {}{}  limit events {}  faults {}\n",
         rate_text(s.rate_hz),
         s.seq.received,
         s.seq.lost,
         s.seq.gaps,
-        s.frames.rejected(),
+        corrupt_frames(&s.frames),
+        cut_text(&s.frames),
         s.limit_events,
         s.faults
     ));

@@ -515,6 +515,91 @@ where
     Ok(())
 }
 
+/// The frame decoder of an RX byte stream, with the rule for cut frames.
+///
+/// A stream is read from wherever the link (or, in a file, the gap left by a
+/// skipped corrupt chunk) happens to start, usually in the middle of a frame:
+/// the first frame after the start or a [`FrameDecoder::discontinuity`] that
+/// fails its check is that frame's tail, so it is counted as truncated, not as
+/// corrupt. Every later rejected frame is counted as what it is. The recorder
+/// (live counts) and [`SessionReader`] (counts from the file) use the same rule,
+/// so they agree.
+pub struct FrameDecoder {
+    dec: Decoder<DeviceMsg>,
+    /// No frame result since the start or the last discontinuity.
+    at_start: bool,
+    /// Leading CRC / undecodable rejections re-counted as truncated.
+    moved_crc: u64,
+    moved_decode: u64,
+}
+
+impl Default for FrameDecoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl FrameDecoder {
+    /// A decoder at the start of a stream.
+    pub fn new() -> Self {
+        Self {
+            dec: Decoder::new(),
+            at_start: true,
+            moved_crc: 0,
+            moved_decode: 0,
+        }
+    }
+
+    /// Feed bytes, calling `on_frame` for every completed frame.
+    pub fn feed(&mut self, bytes: &[u8], mut on_frame: impl FnMut(Result<DeviceMsg, FrameError>)) {
+        let Self {
+            dec,
+            at_start,
+            moved_crc,
+            moved_decode,
+        } = self;
+        dec.feed(bytes, |r| {
+            let r = if std::mem::take(at_start) {
+                match r {
+                    Err(FrameError::Crc) => {
+                        *moved_crc += 1;
+                        Err(FrameError::Truncated)
+                    }
+                    Err(FrameError::Decode) => {
+                        *moved_decode += 1;
+                        Err(FrameError::Truncated)
+                    }
+                    r => r,
+                }
+            } else {
+                r
+            };
+            on_frame(r)
+        });
+    }
+
+    /// The stream is cut here: a partial frame in the buffer is counted (and
+    /// returned) as truncated, and the next frame is a possible tail again.
+    pub fn discontinuity(&mut self) -> Option<FrameError> {
+        self.at_start = true;
+        self.dec.finish()
+    }
+
+    /// Bytes of an unterminated frame waiting in the buffer.
+    pub fn pending(&self) -> usize {
+        self.dec.pending()
+    }
+
+    /// Counts so far (with the cut-frame rule applied).
+    pub fn stats(&self) -> DecodeStats {
+        let mut s = *self.dec.stats();
+        s.crc_errors -= self.moved_crc;
+        s.decode_errors -= self.moved_decode;
+        s.truncated += self.moved_crc + self.moved_decode;
+        s
+    }
+}
+
 /// One message decoded from a session, with the host time of its chunk.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Received {
@@ -594,7 +679,7 @@ pub struct SessionReader {
     header: SessionHeader,
     offset: u64,
     file_len: u64,
-    decoder: Decoder<DeviceMsg>,
+    decoder: FrameDecoder,
     queue: VecDeque<Item>,
     damage: Damage,
     payload: Vec<u8>,
@@ -683,7 +768,7 @@ impl SessionReader {
             header,
             offset: (PREFIX_LEN + hlen as usize + 4) as u64,
             file_len,
-            decoder: Decoder::new(),
+            decoder: FrameDecoder::new(),
             queue: VecDeque::new(),
             damage: Damage::default(),
             payload: Vec::new(),
@@ -809,14 +894,14 @@ impl SessionReader {
         if !self.done {
             self.done = true;
             self.flush_decoder(0);
-            self.damage.frames = *self.decoder.stats();
+            self.damage.frames = self.decoder.stats();
             self.damage.clean_end = self.last_was_stop;
         }
     }
 
     /// A partial frame left in the decoder at a discontinuity is counted as truncated.
     fn flush_decoder(&mut self, host_us: u64) {
-        if let Some(error) = self.decoder.finish() {
+        if let Some(error) = self.decoder.discontinuity() {
             self.queue.push_back(Item::BadFrame { host_us, error });
         }
     }
@@ -827,7 +912,7 @@ impl SessionReader {
         self.damage.corrupt_chunks += 1;
         self.last_was_stop = false;
         self.flush_decoder(0);
-        self.damage.frames = *self.decoder.stats();
+        self.damage.frames = self.decoder.stats();
         let mut pos = start + 1;
         let mut buf = vec![0u8; 64 * 1024];
         loop {
@@ -1125,6 +1210,57 @@ mod tests {
             std::fs::remove_file(&p).unwrap();
             prop_assert!(d <= FLUSH_INTERVAL, "{:?}", d);
         });
+    }
+
+    /// A stream that starts inside a frame (the link was opened while the device
+    /// was sending) counts that piece as truncated, not as a corrupt frame; a
+    /// corrupt frame later on is still counted as corrupt.
+    #[test]
+    fn a_stream_opened_mid_frame_is_not_corruption() {
+        let p = tmp("midframe");
+        let mut buf = [0u8; framing::MAX_FRAME_LEN];
+        let n = framing::encode(&sample(99), &mut buf).unwrap();
+        let mut w = SessionWriter::create(&p, &header()).unwrap();
+        w.append_rx(&buf[n / 2..n]).unwrap(); // the tail of a frame
+        for i in 0..5 {
+            w.append_msg(&sample(i)).unwrap();
+        }
+        let n = framing::encode(&sample(5), &mut buf).unwrap();
+        buf[n - 2] ^= if buf[n - 2] == 1 { 3 } else { 1 }; // damage the CRC
+        w.append_rx(&buf[..n]).unwrap();
+        w.append_msg(&sample(6)).unwrap();
+        w.finish("end").unwrap();
+        let s = read_session(&p).unwrap();
+        assert_eq!(
+            s.samples().map(|x| x.seq).collect::<Vec<_>>(),
+            [0, 1, 2, 3, 4, 6]
+        );
+        let f = s.damage.frames;
+        assert_eq!(
+            (f.truncated, f.crc_errors + f.decode_errors, f.ok),
+            (1, 1, 6)
+        );
+        std::fs::remove_file(&p).unwrap();
+        // The live decoder applies the same rule.
+        let mut d = FrameDecoder::new();
+        let n = framing::encode(&sample(7), &mut buf).unwrap();
+        let mut got = Vec::new();
+        d.feed(&buf[n / 2..n], |r| got.push(r.map(|_| ())));
+        d.feed(&buf[n / 2..n], |r| got.push(r.map(|_| ())));
+        d.feed(&buf[..n], |r| got.push(r.map(|_| ())));
+        assert_eq!(got.len(), 3);
+        assert_eq!(got[0], Err(FrameError::Truncated));
+        assert!(matches!(got[1], Err(FrameError::Crc | FrameError::Decode)));
+        assert_eq!(got[2], Ok(()));
+        let st = d.stats();
+        assert_eq!(
+            (st.truncated, st.crc_errors + st.decode_errors, st.ok),
+            (1, 1, 1)
+        );
+        // After a discontinuity the rule applies again.
+        assert_eq!(d.discontinuity(), None);
+        d.feed(&buf[n / 2..n], |r| got.push(r.map(|_| ())));
+        assert_eq!(got[3], Err(FrameError::Truncated));
     }
 
     #[test]

@@ -370,3 +370,46 @@ fn refused_stream_ends_with_the_device_reason() {
         .any(|m| matches!(m.msg, DeviceMsg::Nak { .. })));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Opening the port while the device is already sending (here: the tail of a
+/// sample frame is waiting) is not corruption: that piece counts as one
+/// truncated frame, live and in the file, and no corrupt frame is reported.
+#[test]
+fn a_link_opened_mid_frame_reports_no_corrupt_frame() {
+    let dir = tmpdir("midframe");
+    let f = common::frame(&DeviceMsg::Sample(common::sample(777_777, false)));
+    let dev = common::start(Script {
+        samples: 300,
+        prefix: f[f.len() / 2..].to_vec(),
+        ..Script::default()
+    });
+    let mut port = open(&dev);
+    let (_tx, rx) = mpsc::channel();
+    let stop = AtomicBool::new(false);
+    let out = dir.join("s.lxs");
+    let outcome = acquire::record(
+        &mut port,
+        &options(&dev, out.clone()),
+        &rx,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    let ledger = dev.join();
+    let live = outcome.state.frames;
+    assert_eq!(
+        live.crc_errors + live.decode_errors + live.oversize,
+        0,
+        "{live:?}"
+    );
+    assert_eq!(live.truncated, 1, "{live:?}");
+    let s = read_session(&out).unwrap();
+    let f = s.damage.frames;
+    assert_eq!(f.crc_errors + f.decode_errors + f.oversize, 0, "{f:?}");
+    assert_eq!(s.damage.frames.truncated, 1);
+    assert_eq!(
+        s.samples().map(|x| x.seq).collect::<Vec<_>>(),
+        ledger.intact
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -46,6 +46,9 @@ pub struct Script {
     /// Send samples at this rate (Hz, device time = wall time) instead of as
     /// fast as the link takes them.
     pub pace_hz: Option<u32>,
+    /// Bytes sent as soon as the device starts, before any command (e.g. the
+    /// tail of a frame: a device already streaming when the port is opened).
+    pub prefix: Vec<u8>,
 }
 
 impl Default for Script {
@@ -63,6 +66,7 @@ impl Default for Script {
             nak_stream: false,
             future_hello: None,
             pace_hz: None,
+            prefix: Vec::new(),
         }
     }
 }
@@ -105,6 +109,34 @@ pub struct Device {
 }
 
 impl Device {
+    /// After the recorder closed the port (e.g. was killed): read the bytes it
+    /// left unread in the pty and return the sequence number of the first
+    /// complete sample among them (waiting up to `within` for one). Everything
+    /// the device sent before that sample's frame was read by the recorder, so
+    /// `first - 1 - last_in_file` samples were read but not saved.
+    pub fn first_unread_sample(&self, within: Duration) -> Option<u32> {
+        let mut slave = self._slave.lock().unwrap();
+        slave.set_timeout(Duration::from_millis(5)).ok()?;
+        let mut dec = Decoder::<DeviceMsg>::new();
+        let mut buf = [0u8; 4096];
+        let t = Instant::now();
+        while t.elapsed() < within {
+            let Ok(n) = slave.read(&mut buf) else {
+                continue;
+            };
+            let mut first = None;
+            dec.feed(&buf[..n], |r| {
+                if let (Ok(DeviceMsg::Sample(s)), None) = (r, first) {
+                    first = Some(s.seq);
+                }
+            });
+            if first.is_some() {
+                return first;
+            }
+        }
+        None
+    }
+
     /// Wait for the device thread to finish.
     pub fn join(mut self) -> Ledger {
         if let Some(t) = self.thread.take() {
@@ -153,7 +185,7 @@ enum FutureMsg {
     },
 }
 
-fn frame<T: serde::Serialize>(msg: &T) -> Vec<u8> {
+pub fn frame<T: serde::Serialize>(msg: &T) -> Vec<u8> {
     let mut buf = [0u8; framing::MAX_FRAME_LEN];
     let n = framing::encode(msg, &mut buf).unwrap();
     buf[..n].to_vec()
@@ -281,6 +313,9 @@ fn run(
     let mut test: Option<(laxity_shared::units::TestKind, f32)> = None;
     let mut seq: u32 = 0;
     let mut buf = [0u8; 1024];
+    if write_all_patiently(master, &script.prefix, hang_up).is_err() {
+        return;
+    }
     let deadline = Instant::now() + Duration::from_secs(120);
     while seq < script.samples && Instant::now() < deadline {
         if hang_up.load(Ordering::Relaxed) {
