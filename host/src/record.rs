@@ -13,6 +13,7 @@ use laxity_shared::units::{Axis, Side};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Default baud rate of the instrument's UART link.
@@ -192,7 +193,12 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
         .open()
         .map_err(|e| Error::new(format!("{port}: cannot open serial port: {e}")))?;
     install_stop_handler();
+    let tty = std::io::stderr().is_terminal();
+    // The last hint about a mistyped command, shown inside the live view on a
+    // terminal (printing it would be overwritten by the next redraw).
+    let hint: Arc<Mutex<Option<String>>> = Arc::default();
     let (tx, rx) = std::sync::mpsc::channel();
+    let hint_in = hint.clone();
     std::thread::spawn(move || {
         let stdin = std::io::stdin();
         let mut line = String::new();
@@ -205,11 +211,15 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
             }
             match Control::parse(&line) {
                 Ok(c) => {
+                    *hint_in.lock().unwrap_or_else(|e| e.into_inner()) = None;
                     if tx.send(c).is_err() {
                         break;
                     }
                 }
-                Err(hint) => eprintln!("{hint}"),
+                Err(h) if tty => {
+                    *hint_in.lock().unwrap_or_else(|e| e.into_inner()) = Some(h);
+                }
+                Err(h) => eprintln!("{h}"),
             }
         }
     });
@@ -222,19 +232,38 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
         stall_timeout,
         handshake_timeout,
     };
-    let tty = std::io::stderr().is_terminal();
     let mut view = View {
         tty,
         lines: 0,
         last_plain: None,
         port: port.clone(),
         out: opts.out.clone(),
+        hint,
     };
     eprintln!(
         "recording {port} → {}  (commands: tare | start <TEST> <FLEXION_DEG> | stop | quit; Ctrl-C stops)",
         opts.out.display()
     );
-    let outcome = acquire::record(&mut link, &opts, &rx, &STOP, &mut |s| view.draw(s))?;
+    // The view is drawn by its own thread: a terminal that does not take output
+    // (paused with Ctrl-S, a stalled ssh link) must never stall the recording
+    // loop, which has to keep reading the port and flushing the file. States
+    // arriving while the drawer is busy are skipped.
+    let (vtx, vrx) = std::sync::mpsc::sync_channel::<LiveState>(1);
+    let drawer = std::thread::spawn(move || {
+        for s in vrx {
+            view.draw(&s);
+        }
+        view
+    });
+    let result = acquire::record(&mut link, &opts, &rx, &STOP, &mut |s| {
+        let _ = vtx.try_send(s.clone());
+    });
+    drop(vtx);
+    let mut view = drawer
+        .join()
+        .map_err(|_| Error::new("the live view thread panicked"))?;
+    let outcome = result?;
+    view.draw(&outcome.state);
     let s = &outcome.state;
     let summary = format!(
         "session saved to {} ({} samples, {} lost in {} gaps, {} corrupt frames{}, {} bytes, {:.1} s)",
@@ -263,6 +292,7 @@ struct View {
     last_plain: Option<Instant>,
     port: String,
     out: PathBuf,
+    hint: Arc<Mutex<Option<String>>>,
 }
 
 impl View {
@@ -278,7 +308,10 @@ impl View {
             }
             return;
         }
-        let text = render(s, &self.port, &self.out);
+        let mut text = render(s, &self.port, &self.out);
+        if let Some(h) = self.hint.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+            text.push_str(&format!("? {h}\n"));
+        }
         if self.lines > 0 {
             // Back to the top of the previous block and clear it.
             let _ = write!(err, "\x1b[{}F\x1b[J", self.lines);

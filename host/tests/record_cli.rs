@@ -256,3 +256,128 @@ fn ports_lists_or_says_why_not() {
         assert!(err.contains("/sys/class/tty"), "{err}");
     }
 }
+
+/// The live view on a terminal that stops taking output (Ctrl-S, XOFF) must not
+/// stall the recording: the port is still read and the file still grows; a
+/// mistyped command is answered inside the view; after Ctrl-C the file is
+/// complete even before the terminal resumes, and the summary follows when it does.
+#[test]
+fn a_paused_terminal_does_not_stall_the_recording() {
+    use serialport::{SerialPort, TTYPort};
+    use std::os::fd::{FromRawFd, IntoRawFd};
+    let dir = tmpdir("xoff");
+    let dev = common::start(Script {
+        samples: u32::MAX,
+        disconnect_at_end: false,
+        batch: 5,
+        ..Script::default()
+    });
+    let out = dir.join("s.lxs");
+    let (mut term, term_slave) = TTYPort::pair().expect("openpty");
+    term.set_timeout(Duration::from_millis(20)).unwrap();
+    let fd = term_slave.into_raw_fd();
+    // Flow control on, as in an interactive terminal.
+    unsafe {
+        let mut t: libc::termios = std::mem::zeroed();
+        assert_eq!(libc::tcgetattr(fd, &mut t), 0);
+        t.c_iflag |= libc::IXON;
+        assert_eq!(libc::tcsetattr(fd, libc::TCSANOW, &t), 0);
+    }
+    // SAFETY: `fd` is an open descriptor we own (from `into_raw_fd`).
+    let stderr = unsafe { Stdio::from_raw_fd(fd) };
+    /// Kills the recorder if the test fails while its terminal is paused.
+    struct KillOnDrop(std::process::Child);
+    impl Drop for KillOnDrop {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut child = KillOnDrop(
+        record_cmd(&dev.path, &out, &dir)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(stderr)
+            .spawn()
+            .unwrap(),
+    );
+    let mut stdin = child.0.stdin.take().unwrap();
+    let mut seen = Vec::new();
+    let read_term = |term: &mut TTYPort, seen: &mut Vec<u8>| {
+        let mut b = [0u8; 4096];
+        if let Ok(n) = std::io::Read::read(term, &mut b) {
+            seen.extend_from_slice(&b[..n]);
+        }
+    };
+    let wait_sent = |n: u32, term: &mut TTYPort, seen: &mut Vec<u8>, reading: bool| {
+        let t = Instant::now();
+        while dev.sent.load(Ordering::SeqCst) < n {
+            assert!(
+                t.elapsed() < Duration::from_secs(60),
+                "recording stalled at {} of {n} samples",
+                dev.sent.load(Ordering::SeqCst)
+            );
+            if reading {
+                read_term(term, seen);
+            } else {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+    };
+    wait_sent(300, &mut term, &mut seen, true);
+    writeln!(stdin, "bogus").unwrap();
+    let n0 = dev.sent.load(Ordering::SeqCst);
+    wait_sent(n0 + 500, &mut term, &mut seen, true); // the view redraws with the hint
+                                                     // Ctrl-S: the terminal stops taking output; the recorder keeps recording.
+    term.write_all(&[0x13]).unwrap();
+    std::thread::sleep(Duration::from_millis(500)); // several redraws are due meanwhile
+    let n1 = dev.sent.load(Ordering::SeqCst);
+    wait_sent(n1 + 3000, &mut term, &mut seen, false);
+    unsafe {
+        libc::kill(child.0.id() as libc::pid_t, libc::SIGINT);
+    }
+    // The file is closed cleanly while the terminal is still paused.
+    let t = Instant::now();
+    loop {
+        if read_session(&out).is_ok_and(|s| s.damage.clean_end) {
+            break;
+        }
+        assert!(t.elapsed() < Duration::from_secs(60), "file never closed");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let s = read_session(&out).unwrap();
+    assert!(
+        s.samples().count() as u32 >= n1 + 3000 - 100,
+        "samples kept flowing"
+    );
+    // Ctrl-Q: output resumes, the recorder prints its summary and exits.
+    term.write_all(&[0x11]).unwrap();
+    let t = Instant::now();
+    let status = loop {
+        read_term(&mut term, &mut seen);
+        if let Some(st) = child.0.try_wait().unwrap() {
+            break st;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "recorder never exited"
+        );
+    };
+    for _ in 0..10 {
+        read_term(&mut term, &mut seen);
+    }
+    dev.hang_up.store(true, Ordering::SeqCst);
+    dev.join();
+    let text = String::from_utf8_lossy(&seen);
+    assert!(status.success(), "{text}");
+    assert!(
+        text.contains("? commands: tare"),
+        "hint not in the view: {text}"
+    );
+    assert!(text.contains("\x1b[J"), "not redrawn in place: {text}");
+    assert!(
+        text.contains("stopped by the operator; session saved to "),
+        "{text}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
