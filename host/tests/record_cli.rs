@@ -275,6 +275,7 @@ fn a_paused_terminal_does_not_stall_the_recording() {
     let out = dir.join("s.lxs");
     let (mut term, term_slave) = TTYPort::pair().expect("openpty");
     term.set_timeout(Duration::from_millis(20)).unwrap();
+    common::close_on_exec(&term);
     let fd = term_slave.into_raw_fd();
     // Flow control on, as in an interactive terminal.
     unsafe {
@@ -283,6 +284,11 @@ fn a_paused_terminal_does_not_stall_the_recording() {
         t.c_iflag |= libc::IXON;
         assert_eq!(libc::tcsetattr(fd, libc::TCSANOW, &t), 0);
     }
+    // A second handle on the terminal, kept by the test, so that the pty does
+    // not hang up (dropping unread output) when the recorder exits.
+    // SAFETY: `fd` is open; `dup` returns a new descriptor we own.
+    let keep = unsafe { std::os::fd::OwnedFd::from_raw_fd(libc::dup(fd)) };
+    common::close_on_exec(&keep);
     // SAFETY: `fd` is an open descriptor we own (from `into_raw_fd`).
     let stderr = unsafe { Stdio::from_raw_fd(fd) };
     /// Kills the recorder if the test fails while its terminal is paused.
@@ -363,9 +369,13 @@ fn a_paused_terminal_does_not_stall_the_recording() {
             "recorder never exited"
         );
     };
-    for _ in 0..10 {
+    let t = Instant::now();
+    while !String::from_utf8_lossy(&seen).contains("session saved to")
+        && t.elapsed() < Duration::from_secs(10)
+    {
         read_term(&mut term, &mut seen);
     }
+    drop(keep);
     dev.hang_up.store(true, Ordering::SeqCst);
     dev.join();
     let text = String::from_utf8_lossy(&seen);
@@ -379,5 +389,41 @@ fn a_paused_terminal_does_not_stall_the_recording() {
         text.contains("stopped by the operator; session saved to "),
         "{text}"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A device that goes away mid-session: the recorder exits non-zero with one
+/// clear line that says what happened and where the (complete, readable) file is.
+#[test]
+fn disconnect_exits_with_a_clear_message_and_a_readable_file() {
+    let dir = tmpdir("disconnect");
+    let dev = common::start(Script {
+        samples: 700,
+        ..Script::default()
+    });
+    let out = dir.join("s.lxs");
+    let o = record_cmd(&dev.path, &out, &dir)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let ledger = dev.join();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.starts_with("laxity: error: device disconnected (")
+            && last.contains(&format!(
+                "session saved to {} (700 samples, 0 lost",
+                out.display()
+            )),
+        "{err}"
+    );
+    let s = read_session(&out).unwrap();
+    assert_eq!(
+        s.samples().map(|x| x.seq).collect::<Vec<_>>(),
+        ledger.intact
+    );
+    assert!(s.damage.clean_end);
+    assert!(s.notes.iter().any(|(_, n)| n.kind == "disconnect"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

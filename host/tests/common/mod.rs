@@ -202,6 +202,10 @@ pub fn corrupt(frame: &mut [u8]) {
 /// Start a fake device on a new pty.
 pub fn start(script: Script) -> Device {
     let (mut master, slave) = TTYPort::pair().expect("openpty");
+    // Keep both ends out of child processes (`laxity record` spawned by a test):
+    // an inherited master would keep the pty alive after the device hangs up.
+    close_on_exec(&master);
+    close_on_exec(&slave);
     let path = slave.name().expect("pty name");
     master.set_timeout(Duration::from_millis(5)).unwrap();
     let slave = Arc::new(Mutex::new(slave));
@@ -252,6 +256,13 @@ pub fn start(script: Script) -> Device {
         thread: Some(thread),
         _slave: slave,
     }
+}
+
+/// Set `FD_CLOEXEC` on a descriptor (`openpty` does not).
+pub fn close_on_exec(fd: &impl std::os::fd::AsRawFd) {
+    // SAFETY: fcntl on a descriptor we own; F_SETFD takes an int flag set.
+    let r = unsafe { libc::fcntl(fd.as_raw_fd(), libc::F_SETFD, libc::FD_CLOEXEC) };
+    assert_eq!(r, 0, "fcntl(FD_CLOEXEC) failed");
 }
 
 /// Wait until the slave's input queue is empty (the recorder has read it all).
