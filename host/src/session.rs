@@ -248,6 +248,8 @@ pub struct SessionWriter {
     /// Writer-clock time (µs) when the oldest unwritten data arrived.
     oldest_us: Option<u64>,
     last_sync: Instant,
+    /// Background `fdatasync` (see [`Syncer`]).
+    syncer: Syncer,
     manual_us: u64,
     bytes_written: u64,
     chunks_written: u64,
@@ -286,7 +288,9 @@ impl SessionWriter {
             .and_then(|_| file.sync_data())
             .map_err(|e| Error::file(path, format!("cannot write header: {e}")))?;
         let now = Instant::now();
+        let syncer = Syncer::start(&file, path)?;
         Ok(Self {
+            syncer,
             file,
             path: path.to_owned(),
             clock: Clock::Wall(now),
@@ -412,7 +416,7 @@ impl SessionWriter {
     /// Write buffered data if the oldest of it is 80 ms old (so it never waits
     /// more than [`FLUSH_INTERVAL`] when ticked every [`TICK_MAX`])
     /// on the writer's clock (wall clock, or the manual clock's data time).
-    /// Call this at least every 50 ms while recording.
+    /// Call this at least every [`TICK_MAX`] while recording.
     pub fn tick(&mut self) -> Result<()> {
         match self.oldest_us {
             Some(t) if self.now_us().saturating_sub(t) >= FLUSH_AFTER.as_micros() as u64 => {
@@ -424,14 +428,15 @@ impl SessionWriter {
 
     /// Write everything buffered now, as complete chunks. Data is then in the
     /// operating system's hands (it survives `kill -9`); the file is also
-    /// `fdatasync`ed at most once a second so a power loss costs about a second.
+    /// `fdatasync`ed about once a second, by a background thread so that a slow
+    /// disk never holds up the caller (the recorder must keep reading the port),
+    /// so a power loss costs about a second. A failed sync is reported here.
     pub fn flush(&mut self) -> Result<()> {
         self.seal_rx();
         self.write_out()?;
+        self.syncer.check(&self.path)?;
         if self.last_sync.elapsed() >= Duration::from_secs(1) {
-            self.file
-                .sync_data()
-                .map_err(|e| Error::file(&self.path, format!("cannot sync: {e}")))?;
+            self.syncer.request();
             self.last_sync = Instant::now();
         }
         Ok(())
@@ -441,6 +446,7 @@ impl SessionWriter {
     pub fn finish(mut self, reason: &str) -> Result<PathBuf> {
         self.note("stop", reason)?;
         self.flush()?;
+        self.syncer.stop(&self.path)?;
         self.file
             .sync_all()
             .map_err(|e| Error::file(&self.path, format!("cannot sync: {e}")))?;
@@ -469,6 +475,71 @@ impl SessionWriter {
         }
         self.oldest_us = None;
         Ok(())
+    }
+}
+
+/// A thread that `fdatasync`s a session file when asked, so that the writer's
+/// caller never waits for the disk. Requests made while a sync is running
+/// are merged; the first error is kept and reported by [`Syncer::check`].
+struct Syncer {
+    tx: Option<std::sync::mpsc::SyncSender<()>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+    error: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+}
+
+impl Syncer {
+    fn start(file: &File, path: &Path) -> Result<Self> {
+        let f = file
+            .try_clone()
+            .map_err(|e| Error::file(path, format!("cannot share the file for syncing: {e}")))?;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
+        let error = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let err2 = error.clone();
+        let handle = std::thread::Builder::new()
+            .name("session-sync".into())
+            .spawn(move || {
+                for () in rx {
+                    if let Err(e) = f.sync_data() {
+                        let mut slot = err2.lock().unwrap_or_else(|p| p.into_inner());
+                        slot.get_or_insert(e.to_string());
+                    }
+                }
+            })
+            .map_err(|e| Error::file(path, format!("cannot start the sync thread: {e}")))?;
+        Ok(Self {
+            tx: Some(tx),
+            handle: Some(handle),
+            error,
+        })
+    }
+
+    /// Ask for a sync (no-op if one is already pending).
+    fn request(&self) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.try_send(());
+        }
+    }
+
+    /// The first background sync error, if any.
+    fn check(&self, path: &Path) -> Result<()> {
+        match self
+            .error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+        {
+            Some(e) => Err(Error::file(path, format!("cannot sync: {e}"))),
+            None => Ok(()),
+        }
+    }
+
+    /// Let pending syncs finish, stop the thread and report any error.
+    fn stop(&mut self, path: &Path) -> Result<()> {
+        self.tx = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+        self.check(path)
     }
 }
 
