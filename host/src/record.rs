@@ -7,11 +7,13 @@ use crate::acquire::{self, Control, LiveState, RecordOptions, StopReason};
 use crate::error::{Error, Result};
 use crate::pseudonym;
 use crate::session::{Origin, SessionHeader};
+use laxity_shared::framing::DecodeStats;
 use laxity_shared::protocol::Status;
 use laxity_shared::units::{Axis, Side};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Default baud rate of the instrument's UART link.
@@ -191,7 +193,12 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
         .open()
         .map_err(|e| Error::new(format!("{port}: cannot open serial port: {e}")))?;
     install_stop_handler();
+    let tty = std::io::stderr().is_terminal();
+    // The last hint about a mistyped command, shown inside the live view on a
+    // terminal (printing it would be overwritten by the next redraw).
+    let hint: Arc<Mutex<Option<String>>> = Arc::default();
     let (tx, rx) = std::sync::mpsc::channel();
+    let hint_in = hint.clone();
     std::thread::spawn(move || {
         let stdin = std::io::stdin();
         let mut line = String::new();
@@ -204,11 +211,15 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
             }
             match Control::parse(&line) {
                 Ok(c) => {
+                    *hint_in.lock().unwrap_or_else(|e| e.into_inner()) = None;
                     if tx.send(c).is_err() {
                         break;
                     }
                 }
-                Err(hint) => eprintln!("{hint}"),
+                Err(h) if tty => {
+                    *hint_in.lock().unwrap_or_else(|e| e.into_inner()) = Some(h);
+                }
+                Err(h) => eprintln!("{h}"),
             }
         }
     });
@@ -221,27 +232,47 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
         stall_timeout,
         handshake_timeout,
     };
-    let tty = std::io::stderr().is_terminal();
     let mut view = View {
         tty,
         lines: 0,
         last_plain: None,
         port: port.clone(),
         out: opts.out.clone(),
+        hint,
     };
     eprintln!(
         "recording {port} → {}  (commands: tare | start <TEST> <FLEXION_DEG> | stop | quit; Ctrl-C stops)",
         opts.out.display()
     );
-    let outcome = acquire::record(&mut link, &opts, &rx, &STOP, &mut |s| view.draw(s))?;
+    // The view is drawn by its own thread: a terminal that does not take output
+    // (paused with Ctrl-S, a stalled ssh link) must never stall the recording
+    // loop, which has to keep reading the port and flushing the file. States
+    // arriving while the drawer is busy are skipped.
+    let (vtx, vrx) = std::sync::mpsc::sync_channel::<LiveState>(1);
+    let drawer = std::thread::spawn(move || {
+        for s in vrx {
+            view.draw(&s);
+        }
+        view
+    });
+    let result = acquire::record(&mut link, &opts, &rx, &STOP, &mut |s| {
+        let _ = vtx.try_send(s.clone());
+    });
+    drop(vtx);
+    let mut view = drawer
+        .join()
+        .map_err(|_| Error::new("the live view thread panicked"))?;
+    let outcome = result?;
+    view.draw(&outcome.state);
     let s = &outcome.state;
     let summary = format!(
-        "session saved to {} ({} samples, {} lost in {} gaps, {} corrupt frames, {} bytes, {:.1} s)",
+        "session saved to {} ({} samples, {} lost in {} gaps, {} corrupt frames{}, {} bytes, {:.1} s)",
         outcome.path.display(),
         s.seq.received,
         s.seq.lost,
         s.seq.gaps,
-        s.frames.rejected(),
+        corrupt_frames(&s.frames),
+        cut_text(&s.frames),
         s.session_bytes,
         s.elapsed.as_secs_f64()
     );
@@ -261,6 +292,7 @@ struct View {
     last_plain: Option<Instant>,
     port: String,
     out: PathBuf,
+    hint: Arc<Mutex<Option<String>>>,
 }
 
 impl View {
@@ -276,7 +308,10 @@ impl View {
             }
             return;
         }
-        let text = render(s, &self.port, &self.out);
+        let mut text = render(s, &self.port, &self.out);
+        if let Some(h) = self.hint.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+            text.push_str(&format!("? {h}\n"));
+        }
         if self.lines > 0 {
             // Back to the top of the previous block and clear it.
             let _ = write!(err, "\x1b[{}F\x1b[J", self.lines);
@@ -287,16 +322,36 @@ impl View {
     }
 }
 
+/// Frames that failed their check on the link (CRC, undecodable, oversize).
+pub fn corrupt_frames(f: &DecodeStats) -> u64 {
+    f.crc_errors + f.decode_errors + f.oversize
+}
+
+/// `" (+N cut)"` when pieces of frames were cut by the start of the stream.
+fn cut_text(f: &DecodeStats) -> String {
+    if f.truncated > 0 {
+        format!(" (+{} cut at the start)", f.truncated)
+    } else {
+        String::new()
+    }
+}
+
+/// The measured sample rate, or why there is none yet.
+fn rate_text(r: Option<f64>) -> String {
+    r.map_or("measuring".into(), |r| format!("{r:.1} Hz"))
+}
+
 /// One-line status (non-terminal output and logs).
 pub fn status_line(s: &LiveState) -> String {
     format!(
-        "t={:.1} s  rate {:.1} Hz  samples {}  lost {} ({} gaps)  corrupt frames {}  limits {}  faults {}{}{}",
+        "t={:.1} s  rate {}  samples {}  lost {} ({} gaps)  corrupt frames {}{}  limits {}  faults {}{}{}",
         s.elapsed.as_secs_f64(),
-        s.rate_hz,
+        rate_text(s.rate_hz),
         s.seq.received,
         s.seq.lost,
         s.seq.gaps,
-        s.frames.rejected(),
+        corrupt_frames(&s.frames),
+        cut_text(&s.frames),
         s.limit_events,
         s.faults,
         s.active_test
@@ -320,12 +375,13 @@ pub fn render(s: &LiveState, port: &str, out: &Path) -> String {
         }
     );
     t.push_str(&format!(
-        "rate {:.1} Hz  samples {}  lost {} in {} gaps  corrupt frames {}  limit events {}  faults {}\n",
-        s.rate_hz,
+        "rate {}  samples {}  lost {} in {} gaps  corrupt frames {}{}  limit events {}  faults {}\n",
+        rate_text(s.rate_hz),
         s.seq.received,
         s.seq.lost,
         s.seq.gaps,
-        s.frames.rejected(),
+        corrupt_frames(&s.frames),
+        cut_text(&s.frames),
         s.limit_events,
         s.faults
     ));
@@ -415,6 +471,15 @@ mod tests {
             t.contains("test: AP+ at 30.0 deg flexion, 42 samples"),
             "{t}"
         );
+        // No rate is shown before one was measured.
+        assert!(t.contains("rate measuring "), "{t}");
+        assert!(status_line(&s).contains("rate measuring "));
+        let s = LiveState {
+            rate_hz: Some(999.5),
+            ..s
+        };
+        assert!(render(&s, "p", Path::new("o")).contains("rate 999.5 Hz "));
+        assert!(status_line(&s).contains("rate 999.5 Hz "));
     }
 
     #[test]

@@ -248,6 +248,8 @@ pub struct SessionWriter {
     /// Writer-clock time (µs) when the oldest unwritten data arrived.
     oldest_us: Option<u64>,
     last_sync: Instant,
+    /// Background `fdatasync` (see [`Syncer`]).
+    syncer: Syncer,
     manual_us: u64,
     bytes_written: u64,
     chunks_written: u64,
@@ -286,7 +288,9 @@ impl SessionWriter {
             .and_then(|_| file.sync_data())
             .map_err(|e| Error::file(path, format!("cannot write header: {e}")))?;
         let now = Instant::now();
+        let syncer = Syncer::start(&file, path)?;
         Ok(Self {
+            syncer,
             file,
             path: path.to_owned(),
             clock: Clock::Wall(now),
@@ -412,7 +416,7 @@ impl SessionWriter {
     /// Write buffered data if the oldest of it is 80 ms old (so it never waits
     /// more than [`FLUSH_INTERVAL`] when ticked every [`TICK_MAX`])
     /// on the writer's clock (wall clock, or the manual clock's data time).
-    /// Call this at least every 50 ms while recording.
+    /// Call this at least every [`TICK_MAX`] while recording.
     pub fn tick(&mut self) -> Result<()> {
         match self.oldest_us {
             Some(t) if self.now_us().saturating_sub(t) >= FLUSH_AFTER.as_micros() as u64 => {
@@ -424,14 +428,15 @@ impl SessionWriter {
 
     /// Write everything buffered now, as complete chunks. Data is then in the
     /// operating system's hands (it survives `kill -9`); the file is also
-    /// `fdatasync`ed at most once a second so a power loss costs about a second.
+    /// `fdatasync`ed about once a second, by a background thread so that a slow
+    /// disk never holds up the caller (the recorder must keep reading the port),
+    /// so a power loss costs about a second. A failed sync is reported here.
     pub fn flush(&mut self) -> Result<()> {
         self.seal_rx();
         self.write_out()?;
+        self.syncer.check(&self.path)?;
         if self.last_sync.elapsed() >= Duration::from_secs(1) {
-            self.file
-                .sync_data()
-                .map_err(|e| Error::file(&self.path, format!("cannot sync: {e}")))?;
+            self.syncer.request();
             self.last_sync = Instant::now();
         }
         Ok(())
@@ -441,6 +446,7 @@ impl SessionWriter {
     pub fn finish(mut self, reason: &str) -> Result<PathBuf> {
         self.note("stop", reason)?;
         self.flush()?;
+        self.syncer.stop(&self.path)?;
         self.file
             .sync_all()
             .map_err(|e| Error::file(&self.path, format!("cannot sync: {e}")))?;
@@ -469,6 +475,71 @@ impl SessionWriter {
         }
         self.oldest_us = None;
         Ok(())
+    }
+}
+
+/// A thread that `fdatasync`s a session file when asked, so that the writer's
+/// caller never waits for the disk. Requests made while a sync is running
+/// are merged; the first error is kept and reported by [`Syncer::check`].
+struct Syncer {
+    tx: Option<std::sync::mpsc::SyncSender<()>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+    error: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+}
+
+impl Syncer {
+    fn start(file: &File, path: &Path) -> Result<Self> {
+        let f = file
+            .try_clone()
+            .map_err(|e| Error::file(path, format!("cannot share the file for syncing: {e}")))?;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
+        let error = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let err2 = error.clone();
+        let handle = std::thread::Builder::new()
+            .name("session-sync".into())
+            .spawn(move || {
+                for () in rx {
+                    if let Err(e) = f.sync_data() {
+                        let mut slot = err2.lock().unwrap_or_else(|p| p.into_inner());
+                        slot.get_or_insert(e.to_string());
+                    }
+                }
+            })
+            .map_err(|e| Error::file(path, format!("cannot start the sync thread: {e}")))?;
+        Ok(Self {
+            tx: Some(tx),
+            handle: Some(handle),
+            error,
+        })
+    }
+
+    /// Ask for a sync (no-op if one is already pending).
+    fn request(&self) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.try_send(());
+        }
+    }
+
+    /// The first background sync error, if any.
+    fn check(&self, path: &Path) -> Result<()> {
+        match self
+            .error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+        {
+            Some(e) => Err(Error::file(path, format!("cannot sync: {e}"))),
+            None => Ok(()),
+        }
+    }
+
+    /// Let pending syncs finish, stop the thread and report any error.
+    fn stop(&mut self, path: &Path) -> Result<()> {
+        self.tx = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+        self.check(path)
     }
 }
 
@@ -513,6 +584,91 @@ where
     }
     w.finish("end of generated session")?;
     Ok(())
+}
+
+/// The frame decoder of an RX byte stream, with the rule for cut frames.
+///
+/// A stream is read from wherever the link (or, in a file, the gap left by a
+/// skipped corrupt chunk) happens to start, usually in the middle of a frame:
+/// the first frame after the start or a [`FrameDecoder::discontinuity`] that
+/// fails its check is that frame's tail, so it is counted as truncated, not as
+/// corrupt. Every later rejected frame is counted as what it is. The recorder
+/// (live counts) and [`SessionReader`] (counts from the file) use the same rule,
+/// so they agree.
+pub struct FrameDecoder {
+    dec: Decoder<DeviceMsg>,
+    /// No frame result since the start or the last discontinuity.
+    at_start: bool,
+    /// Leading CRC / undecodable rejections re-counted as truncated.
+    moved_crc: u64,
+    moved_decode: u64,
+}
+
+impl Default for FrameDecoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl FrameDecoder {
+    /// A decoder at the start of a stream.
+    pub fn new() -> Self {
+        Self {
+            dec: Decoder::new(),
+            at_start: true,
+            moved_crc: 0,
+            moved_decode: 0,
+        }
+    }
+
+    /// Feed bytes, calling `on_frame` for every completed frame.
+    pub fn feed(&mut self, bytes: &[u8], mut on_frame: impl FnMut(Result<DeviceMsg, FrameError>)) {
+        let Self {
+            dec,
+            at_start,
+            moved_crc,
+            moved_decode,
+        } = self;
+        dec.feed(bytes, |r| {
+            let r = if std::mem::take(at_start) {
+                match r {
+                    Err(FrameError::Crc) => {
+                        *moved_crc += 1;
+                        Err(FrameError::Truncated)
+                    }
+                    Err(FrameError::Decode) => {
+                        *moved_decode += 1;
+                        Err(FrameError::Truncated)
+                    }
+                    r => r,
+                }
+            } else {
+                r
+            };
+            on_frame(r)
+        });
+    }
+
+    /// The stream is cut here: a partial frame in the buffer is counted (and
+    /// returned) as truncated, and the next frame is a possible tail again.
+    pub fn discontinuity(&mut self) -> Option<FrameError> {
+        self.at_start = true;
+        self.dec.finish()
+    }
+
+    /// Bytes of an unterminated frame waiting in the buffer.
+    pub fn pending(&self) -> usize {
+        self.dec.pending()
+    }
+
+    /// Counts so far (with the cut-frame rule applied).
+    pub fn stats(&self) -> DecodeStats {
+        let mut s = *self.dec.stats();
+        s.crc_errors -= self.moved_crc;
+        s.decode_errors -= self.moved_decode;
+        s.truncated += self.moved_crc + self.moved_decode;
+        s
+    }
 }
 
 /// One message decoded from a session, with the host time of its chunk.
@@ -594,7 +750,7 @@ pub struct SessionReader {
     header: SessionHeader,
     offset: u64,
     file_len: u64,
-    decoder: Decoder<DeviceMsg>,
+    decoder: FrameDecoder,
     queue: VecDeque<Item>,
     damage: Damage,
     payload: Vec<u8>,
@@ -683,7 +839,7 @@ impl SessionReader {
             header,
             offset: (PREFIX_LEN + hlen as usize + 4) as u64,
             file_len,
-            decoder: Decoder::new(),
+            decoder: FrameDecoder::new(),
             queue: VecDeque::new(),
             damage: Damage::default(),
             payload: Vec::new(),
@@ -809,14 +965,14 @@ impl SessionReader {
         if !self.done {
             self.done = true;
             self.flush_decoder(0);
-            self.damage.frames = *self.decoder.stats();
+            self.damage.frames = self.decoder.stats();
             self.damage.clean_end = self.last_was_stop;
         }
     }
 
     /// A partial frame left in the decoder at a discontinuity is counted as truncated.
     fn flush_decoder(&mut self, host_us: u64) {
-        if let Some(error) = self.decoder.finish() {
+        if let Some(error) = self.decoder.discontinuity() {
             self.queue.push_back(Item::BadFrame { host_us, error });
         }
     }
@@ -827,7 +983,7 @@ impl SessionReader {
         self.damage.corrupt_chunks += 1;
         self.last_was_stop = false;
         self.flush_decoder(0);
-        self.damage.frames = *self.decoder.stats();
+        self.damage.frames = self.decoder.stats();
         let mut pos = start + 1;
         let mut buf = vec![0u8; 64 * 1024];
         loop {
@@ -1125,6 +1281,57 @@ mod tests {
             std::fs::remove_file(&p).unwrap();
             prop_assert!(d <= FLUSH_INTERVAL, "{:?}", d);
         });
+    }
+
+    /// A stream that starts inside a frame (the link was opened while the device
+    /// was sending) counts that piece as truncated, not as a corrupt frame; a
+    /// corrupt frame later on is still counted as corrupt.
+    #[test]
+    fn a_stream_opened_mid_frame_is_not_corruption() {
+        let p = tmp("midframe");
+        let mut buf = [0u8; framing::MAX_FRAME_LEN];
+        let n = framing::encode(&sample(99), &mut buf).unwrap();
+        let mut w = SessionWriter::create(&p, &header()).unwrap();
+        w.append_rx(&buf[n / 2..n]).unwrap(); // the tail of a frame
+        for i in 0..5 {
+            w.append_msg(&sample(i)).unwrap();
+        }
+        let n = framing::encode(&sample(5), &mut buf).unwrap();
+        buf[n - 2] ^= if buf[n - 2] == 1 { 3 } else { 1 }; // damage the CRC
+        w.append_rx(&buf[..n]).unwrap();
+        w.append_msg(&sample(6)).unwrap();
+        w.finish("end").unwrap();
+        let s = read_session(&p).unwrap();
+        assert_eq!(
+            s.samples().map(|x| x.seq).collect::<Vec<_>>(),
+            [0, 1, 2, 3, 4, 6]
+        );
+        let f = s.damage.frames;
+        assert_eq!(
+            (f.truncated, f.crc_errors + f.decode_errors, f.ok),
+            (1, 1, 6)
+        );
+        std::fs::remove_file(&p).unwrap();
+        // The live decoder applies the same rule.
+        let mut d = FrameDecoder::new();
+        let n = framing::encode(&sample(7), &mut buf).unwrap();
+        let mut got = Vec::new();
+        d.feed(&buf[n / 2..n], |r| got.push(r.map(|_| ())));
+        d.feed(&buf[n / 2..n], |r| got.push(r.map(|_| ())));
+        d.feed(&buf[..n], |r| got.push(r.map(|_| ())));
+        assert_eq!(got.len(), 3);
+        assert_eq!(got[0], Err(FrameError::Truncated));
+        assert!(matches!(got[1], Err(FrameError::Crc | FrameError::Decode)));
+        assert_eq!(got[2], Ok(()));
+        let st = d.stats();
+        assert_eq!(
+            (st.truncated, st.crc_errors + st.decode_errors, st.ok),
+            (1, 1, 1)
+        );
+        // After a discontinuity the rule applies again.
+        assert_eq!(d.discontinuity(), None);
+        d.feed(&buf[n / 2..n], |r| got.push(r.map(|_| ())));
+        assert_eq!(got[3], Err(FrameError::Truncated));
     }
 
     #[test]

@@ -8,7 +8,7 @@ use common::{Device, Script};
 use laxity_host::acquire::{self, Control, RecordOptions, StopReason};
 use laxity_host::inspect::{summarize, test_groups};
 use laxity_host::session::{read_session, Origin, SessionHeader};
-use laxity_shared::protocol::{Command, DeviceMsg};
+use laxity_shared::protocol::{self, Command, DeviceMsg};
 use laxity_shared::units::{Side, TestKind};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -105,6 +105,11 @@ fn corruption_drops_stall_and_disconnect_are_counted_exactly() {
     );
     assert_eq!(outcome.state.seq.lost, n_lost);
     assert_eq!(outcome.state.seq.received, ledger.intact.len() as u64);
+    // The live rate comes from device time stamps (1 ms apart here), not from
+    // the wall clock: the stall made the window longer than a second of wall
+    // time, and the samples lost in it can only lower the received rate.
+    let rate = outcome.state.rate_hz.expect("rate measured after > 1 s");
+    assert!((950.0..=1000.0).contains(&rate), "{rate} Hz");
 
     // The file holds every intact frame, and the same counts come out of it.
     let s = read_session(&out).expect("session readable");
@@ -210,7 +215,52 @@ fn protocol_mismatch_is_refused_naming_both_versions_and_writes_nothing() {
     .to_string();
     dev.hang_up.store(true, Ordering::SeqCst);
     dev.join();
-    assert!(e.contains("version 99") && e.contains("version 1 "), "{e}");
+    let host = format!("this host speaks version {} ", protocol::PROTOCOL_VERSION);
+    assert!(
+        e.contains("device speaks version 99 ") && e.contains(&host),
+        "{e}"
+    );
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A later firmware whose `Hello` no longer decodes in this build is still
+/// refused by name: its version and fingerprint are read from the frame.
+#[test]
+fn protocol_mismatch_with_a_new_hello_layout_names_both_versions() {
+    let dir = tmpdir("future");
+    let fp = 0x0123_4567_89ab_cdef_u64;
+    let dev = common::start(Script {
+        samples: 10,
+        future_hello: Some((2, fp)),
+        disconnect_at_end: false,
+        ..Script::default()
+    });
+    let mut port = open(&dev);
+    let (_tx, rx) = mpsc::channel();
+    let stop = AtomicBool::new(false);
+    let out = dir.join("s.lxs");
+    let e = acquire::record(
+        &mut port,
+        &options(&dev, out.clone()),
+        &rx,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    dev.hang_up.store(true, Ordering::SeqCst);
+    dev.join();
+    let host = format!(
+        "this host speaks version {} (schema {:016x})",
+        protocol::PROTOCOL_VERSION,
+        protocol::SCHEMA_FINGERPRINT
+    );
+    assert!(
+        e.contains("device speaks version 2 (schema 0123456789abcdef)") && e.contains(&host),
+        "{e}"
+    );
+    assert!(!e.contains('\n'));
     assert!(!out.exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -318,5 +368,48 @@ fn refused_stream_ends_with_the_device_reason() {
         .messages
         .iter()
         .any(|m| matches!(m.msg, DeviceMsg::Nak { .. })));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Opening the port while the device is already sending (here: the tail of a
+/// sample frame is waiting) is not corruption: that piece counts as one
+/// truncated frame, live and in the file, and no corrupt frame is reported.
+#[test]
+fn a_link_opened_mid_frame_reports_no_corrupt_frame() {
+    let dir = tmpdir("midframe");
+    let f = common::frame(&DeviceMsg::Sample(common::sample(777_777, false)));
+    let dev = common::start(Script {
+        samples: 300,
+        prefix: f[f.len() / 2..].to_vec(),
+        ..Script::default()
+    });
+    let mut port = open(&dev);
+    let (_tx, rx) = mpsc::channel();
+    let stop = AtomicBool::new(false);
+    let out = dir.join("s.lxs");
+    let outcome = acquire::record(
+        &mut port,
+        &options(&dev, out.clone()),
+        &rx,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    let ledger = dev.join();
+    let live = outcome.state.frames;
+    assert_eq!(
+        live.crc_errors + live.decode_errors + live.oversize,
+        0,
+        "{live:?}"
+    );
+    assert_eq!(live.truncated, 1, "{live:?}");
+    let s = read_session(&out).unwrap();
+    let f = s.damage.frames;
+    assert_eq!(f.crc_errors + f.decode_errors + f.oversize, 0, "{f:?}");
+    assert_eq!(s.damage.frames.truncated, 1);
+    assert_eq!(
+        s.samples().map(|x| x.seq).collect::<Vec<_>>(),
+        ledger.intact
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -39,6 +39,16 @@ pub struct Script {
     pub silent: bool,
     /// Refuse `StartStream` with `NakReason::RateUnsupported`.
     pub nak_stream: bool,
+    /// Answer `GetInfo` with a `Hello` of another protocol layout: this version
+    /// and fingerprint first (the layout every version keeps), then fields this
+    /// build does not know, so the frame does not decode here.
+    pub future_hello: Option<(u16, u64)>,
+    /// Send samples at this rate (Hz, device time = wall time) instead of as
+    /// fast as the link takes them.
+    pub pace_hz: Option<u32>,
+    /// Bytes sent as soon as the device starts, before any command (e.g. the
+    /// tail of a frame: a device already streaming when the port is opened).
+    pub prefix: Vec<u8>,
 }
 
 impl Default for Script {
@@ -54,6 +64,9 @@ impl Default for Script {
             batch: 10,
             silent: false,
             nak_stream: false,
+            future_hello: None,
+            pace_hz: None,
+            prefix: Vec::new(),
         }
     }
 }
@@ -96,6 +109,34 @@ pub struct Device {
 }
 
 impl Device {
+    /// After the recorder closed the port (e.g. was killed): read the bytes it
+    /// left unread in the pty and return the sequence number of the first
+    /// complete sample among them (waiting up to `within` for one). Everything
+    /// the device sent before that sample's frame was read by the recorder, so
+    /// `first - 1 - last_in_file` samples were read but not saved.
+    pub fn first_unread_sample(&self, within: Duration) -> Option<u32> {
+        let mut slave = self._slave.lock().unwrap();
+        slave.set_timeout(Duration::from_millis(5)).ok()?;
+        let mut dec = Decoder::<DeviceMsg>::new();
+        let mut buf = [0u8; 4096];
+        let t = Instant::now();
+        while t.elapsed() < within {
+            let Ok(n) = slave.read(&mut buf) else {
+                continue;
+            };
+            let mut first = None;
+            dec.feed(&buf[..n], |r| {
+                if let (Ok(DeviceMsg::Sample(s)), None) = (r, first) {
+                    first = Some(s.seq);
+                }
+            });
+            if first.is_some() {
+                return first;
+            }
+        }
+        None
+    }
+
     /// Wait for the device thread to finish.
     pub fn join(mut self) -> Ledger {
         if let Some(t) = self.thread.take() {
@@ -133,7 +174,18 @@ pub fn sample(seq: u32, test: bool) -> Sample {
     }
 }
 
-fn frame(msg: &DeviceMsg) -> Vec<u8> {
+/// The `Hello` of a hypothetical later protocol (see [`Script::future_hello`]).
+#[derive(serde::Serialize)]
+enum FutureMsg {
+    Hello {
+        protocol_version: u16,
+        schema_fingerprint: u64,
+        features: [u32; 4],
+        name: String,
+    },
+}
+
+pub fn frame<T: serde::Serialize>(msg: &T) -> Vec<u8> {
     let mut buf = [0u8; framing::MAX_FRAME_LEN];
     let n = framing::encode(msg, &mut buf).unwrap();
     buf[..n].to_vec()
@@ -150,6 +202,10 @@ pub fn corrupt(frame: &mut [u8]) {
 /// Start a fake device on a new pty.
 pub fn start(script: Script) -> Device {
     let (mut master, slave) = TTYPort::pair().expect("openpty");
+    // Keep both ends out of child processes (`laxity record` spawned by a test):
+    // an inherited master would keep the pty alive after the device hangs up.
+    close_on_exec(&master);
+    close_on_exec(&slave);
     let path = slave.name().expect("pty name");
     master.set_timeout(Duration::from_millis(5)).unwrap();
     let slave = Arc::new(Mutex::new(slave));
@@ -200,6 +256,13 @@ pub fn start(script: Script) -> Device {
         thread: Some(thread),
         _slave: slave,
     }
+}
+
+/// Set `FD_CLOEXEC` on a descriptor (`openpty` does not).
+pub fn close_on_exec(fd: &impl std::os::fd::AsRawFd) {
+    // SAFETY: fcntl on a descriptor we own; F_SETFD takes an int flag set.
+    let r = unsafe { libc::fcntl(fd.as_raw_fd(), libc::F_SETFD, libc::FD_CLOEXEC) };
+    assert_eq!(r, 0, "fcntl(FD_CLOEXEC) failed");
 }
 
 /// Wait until the slave's input queue is empty (the recorder has read it all).
@@ -256,9 +319,14 @@ fn run(
 ) {
     let mut dec = Decoder::<HostMsg>::new();
     let mut streaming = false;
+    // Wall time of the first sample and its sequence number (for `pace_hz`).
+    let mut paced_from: Option<(Instant, u32)> = None;
     let mut test: Option<(laxity_shared::units::TestKind, f32)> = None;
     let mut seq: u32 = 0;
     let mut buf = [0u8; 1024];
+    if write_all_patiently(master, &script.prefix, hang_up).is_err() {
+        return;
+    }
     let deadline = Instant::now() + Duration::from_secs(120);
     while seq < script.samples && Instant::now() < deadline {
         if hang_up.load(Ordering::Relaxed) {
@@ -281,9 +349,17 @@ fn run(
             }
             let t_us = 1000 * u64::from(seq);
             match cmd {
-                Command::GetInfo => {
-                    out.extend(frame(&DeviceMsg::Hello(hello(script.protocol_version))))
-                }
+                Command::GetInfo => match script.future_hello {
+                    Some((protocol_version, schema_fingerprint)) => {
+                        out.extend(frame(&FutureMsg::Hello {
+                            protocol_version,
+                            schema_fingerprint,
+                            features: [1, 2, 3, 4],
+                            name: "laxity firmware of the future".into(),
+                        }))
+                    }
+                    None => out.extend(frame(&DeviceMsg::Hello(hello(script.protocol_version)))),
+                },
                 Command::StartStream { .. } if script.nak_stream => {
                     out.extend(frame(&DeviceMsg::Nak {
                         id,
@@ -292,6 +368,7 @@ fn run(
                 }
                 Command::StartStream { .. } => {
                     streaming = true;
+                    paced_from = Some((Instant::now(), seq));
                     out.extend(frame(&DeviceMsg::Ack { id }));
                 }
                 Command::StopStream => {
@@ -329,7 +406,14 @@ fn run(
             }
         }
         if streaming {
-            for _ in 0..script.batch {
+            let n_now = match (script.pace_hz, paced_from) {
+                (Some(hz), Some((t0, s0))) => {
+                    let due = s0 as u64 + (t0.elapsed().as_secs_f64() * f64::from(hz)) as u64;
+                    due.saturating_sub(u64::from(seq)).min(u64::from(u32::MAX)) as u32
+                }
+                _ => script.batch,
+            };
+            for _ in 0..n_now {
                 if seq >= script.samples {
                     break;
                 }
