@@ -19,6 +19,7 @@ fn main() {
     let mut seed = 20261212u64;
     let mut flexion = 30.0;
     let mut kappa = laxity_host::personalise::PROJECTION_KAPPA;
+    let mut band_sd = laxity_host::personalise::SCHUR_BAND_SD;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut i = 0;
     while i < args.len() {
@@ -29,6 +30,7 @@ fn main() {
             "--seed" => seed = v.parse().expect("--seed K"),
             "--flexion" => flexion = v.parse().expect("--flexion DEG"),
             "--kappa" => kappa = v.parse().expect("--kappa K"),
+            "--band-sd" => band_sd = v.parse().expect("--band-sd K"),
             _ => {
                 i += 1;
                 continue;
@@ -47,6 +49,7 @@ fn main() {
         noise: Noise::default(),
         options: Options {
             projection_kappa: kappa,
+            schur_band_sd: band_sd,
             ..Options::default()
         },
     };
@@ -54,7 +57,7 @@ fn main() {
     let rows = laxity_host::personalise::benchmark(&cfg).expect("benchmark");
     let el = t0.elapsed();
     println!(
-        "personalisation benchmark: prior = shipped population, intact at {flexion} deg; {specimens} specimens per test set, sigma = {sigma} (log scale), seed {seed}, kappa = {kappa}; errors are Frobenius norms in scaled coordinates (l = 80 mm), mean over specimens\n"
+        "personalisation benchmark: prior = shipped population, intact at {flexion} deg; {specimens} specimens per test set, sigma = {sigma} (log scale), seed {seed}, kappa = {kappa}, band = {band_sd} dispersions; errors are Frobenius norms in scaled coordinates (l = 80 mm), mean over specimens\n"
     );
     print!("{}", format_table(&rows));
     println!("\nbenchmark wall time {:.2} s", el.as_secs_f64());

@@ -11,39 +11,52 @@
 //!
 //! Estimators (all start from the same symmetric least-squares fit of `A`, `X`
 //! to the per-test-centred samples, with a weak ridge toward the prior; stray
-//! loads on unexcited axes are answered with the prior's prediction):
-//! * [`Estimator::RegularisedLs`] (**default**): `D` stays at the prior unless the
+//! loads on unexcited axes are answered with the prior's prediction). With
+//! `H = X A⁻¹ Xᵀ`, the unexcited Schur complement `S = D − H` is the compliance
+//! of the unexcited DoFs with the excited ones held (`K_NN⁻¹`); `S_p` is the prior's.
+//! * [`Estimator::RegularisedLsBand`] (**default**): `D` is the Frobenius
+//!   projection of the prior's `D_p` onto the convex set
+//!   `{D : e^{−τ} S_p ⪯ D − H ⪯ e^{τ} S_p}` (Dykstra's alternating projections);
+//!   `D = D_p` when it is already inside. Projection onto a convex set never
+//!   increases the distance to a member, so the unexcited error cannot grow when
+//!   the truth's Schur complement is within `e^{±τ}` of the prior's;
+//!   `τ = 3 × max(δ, δ_obs)` with `δ` the population dispersion and `δ_obs` the
+//!   specimen's own as the data show it (affine distance of the Schur
+//!   completion from the prior per dimension of the excited terms), so a knee
+//!   outside the population widens the band instead of being forced into it.
+//! * [`Estimator::RegularisedLs`]: `D` stays at the prior unless the
 //!   completion would not be positive definite; then `D` moves by the smallest
 //!   Frobenius change that makes its Schur complement at least `κ` times the
-//!   prior's (a projection onto a convex set, so the unexcited error cannot grow
-//!   when the truth lies in that set).
+//!   prior's (one-sided version of the above).
 //! * [`Estimator::RegularisedLsBacktrack`]: the same fit made PD by stepping back
 //!   along the straight line toward the prior (convex, so a PD point exists); the
 //!   unexcited block never changes, but the excited terms give back most of
 //!   what the data said.
-//! * [`Estimator::SchurCompletion`]: `D = X A⁻¹ Xᵀ + (prior Schur complement)`,
-//!   i.e. the prior's stiffness of the unexcited DoFs with the excited ones held
-//!   (`K_NN`) is kept; PD whenever `A` is (eigenvalues of `A` floored).
+//! * [`Estimator::SchurCompletion`]: `D = H + S_p`, i.e. the prior's stiffness of
+//!   the unexcited DoFs with the excited ones held (`K_NN`) is kept; PD whenever
+//!   `A` is (eigenvalues of `A` floored).
 //! * [`Estimator::AffineShrinkage`]: the affine-invariant geodesic from the prior
 //!   toward the Schur completion, stopped at the `t` that balances the data misfit
 //!   against the geodesic distance travelled (scaled by the population dispersion).
 //!
-//! The benchmark (`benches/personalise.rs`, 100 simulated specimens per test set)
-//! chose the default: all but the back-tracking cut the excited error 25–250×;
-//! only the two regularised-LS variants never made the unexcited terms worse
-//! (the Schur completion is better on average there and in affine-invariant
-//! distance, but up to 9× worse for single specimens). The shrinkage stops at
-//! `t ≈ 1` with the thesis's load levels: clinical data are precise where they
-//! excite. Its price: the completed matrix can be much further from the truth in
-//! the affine-invariant metric (i.e. as a stiffness) than the Schur completion,
-//! and so are the PAD translational springs (the benchmark's PAD table: mean
-//! |ln(estimate / truth)| of the translational spring compliances goes from 0.24
-//! for the prior to 1.7 with Lachman data, against 0.19 for the Schur
-//! completion). The shipped prior has one nearly singular direction (set by the
-//! rounding of the printed tables, mostly A-P translation with rotations held);
-//! keeping the prior's unexcited block while the coupling terms change moves it
-//! by a large factor. Use `--estimator schur_completion` when the PAD springs or
-//! the stiffness matter more than the guarantee on the unexcited terms.
+//! The benchmark (`benches/personalise.rs`, 100 simulated specimens per test
+//! set, seed 20261212) chose the default: all but the back-tracking cut the
+//! excited error 28–250×; only the three regularised-LS variants never made the
+//! unexcited terms worse (the Schur completion is better on average there and
+//! in affine-invariant distance, but up to 9× worse for single specimens). Why
+//! the band: the shipped prior has one nearly singular direction (set by the
+//! rounding of the printed tables, mostly A-P translation with rotations held),
+//! i.e. a nearly singular `S_p`; keeping `D_p` while the coupling terms change
+//! moves `S` by `H_p − H`, which `S_p` cannot absorb, so the one-sided
+//! estimator's completion is far from the truth as a stiffness (affine
+//! distance to the truth 1.35 → 7.0 with Lachman data; PAD translational
+//! springs, mean |ln(estimate / truth)|, 0.24 → 1.7). The band halves both
+//! (affine 1.35 → 3.1, springs 0.24 → 0.74 with Lachman data; pivot shift:
+//! affine 1.40 → 1.46) and lowers the mean unexcited error, with the same
+//! excited error; it does not reach the Schur completion's affine distance
+//! (1.19), which needs the unexcited terms to move freely. Use
+//! `--estimator schur_completion` when the PAD springs or the stiffness matter
+//! more than the guarantee on the unexcited terms.
 
 use crate::dataset::{Dataset, MatrixRecord, Provenance, Source, TestData, Units};
 use crate::decompose::{
@@ -66,7 +79,10 @@ use serde::{Deserialize, Serialize};
 pub enum Estimator {
     /// Ridge-regularised least squares; the unexcited block stays at the prior
     /// unless positive definiteness needs a change, and then moves by the
-    /// smallest Frobenius change (projection onto the convex set of PD completions).
+    /// smallest Frobenius change (projection onto the convex set of PD completions
+    /// with Schur complement at least `κ` times the prior's). The default before
+    /// the band estimator: the same guarantee, but much further from the truth
+    /// in the affine-invariant metric and in the PAD translational springs.
     RegularisedLs,
     /// The same fit, made PD by stepping back toward the prior along a straight
     /// line (the naive PD step; kept for the benchmark).
@@ -75,18 +91,25 @@ pub enum Estimator {
     SchurCompletion,
     /// Affine-invariant geodesic shrinkage from the prior toward the Schur completion.
     AffineShrinkage,
+    /// (**Default**) Regularised LS whose unexcited block is the smallest
+    /// Frobenius change of the prior's that keeps the unexcited Schur complement
+    /// within `e^{±τ}` of the prior's (Loewner order), `τ` =
+    /// [`Options::schur_band_sd`] × max(population dispersion, the dispersion the
+    /// data show in the excited terms).
+    RegularisedLsBand,
 }
 
 impl Estimator {
     /// All estimators, in the order of the benchmark table.
-    pub const ALL: [Estimator; 4] = [
+    pub const ALL: [Estimator; 5] = [
+        Estimator::RegularisedLsBand,
         Estimator::RegularisedLs,
         Estimator::RegularisedLsBacktrack,
         Estimator::SchurCompletion,
         Estimator::AffineShrinkage,
     ];
     /// The default, chosen by the benchmark (`benches/personalise.rs`).
-    pub const DEFAULT: Estimator = Estimator::RegularisedLs;
+    pub const DEFAULT: Estimator = Estimator::RegularisedLsBand;
 
     /// Name used on the command line and in files.
     pub fn name(self) -> &'static str {
@@ -95,6 +118,7 @@ impl Estimator {
             Estimator::RegularisedLsBacktrack => "regularised_ls_backtrack",
             Estimator::SchurCompletion => "schur_completion",
             Estimator::AffineShrinkage => "affine_shrinkage",
+            Estimator::RegularisedLsBand => "regularised_ls_band",
         }
     }
     /// Parse a name.
@@ -120,6 +144,9 @@ pub struct Options {
     /// Floor `κ` of the unexcited Schur complement in the projected completion
     /// (fraction of the prior's, Loewner order).
     pub projection_kappa: f64,
+    /// Half-width of the band of the schur-band estimator, in units of the
+    /// population's geodesic dispersion (log scale per direction).
+    pub schur_band_sd: f64,
 }
 
 impl Default for Options {
@@ -131,6 +158,7 @@ impl Default for Options {
             ridge_rel: 1e-6,
             default_dispersion: 0.3,
             projection_kappa: PROJECTION_KAPPA,
+            schur_band_sd: SCHUR_BAND_SD,
         }
     }
 }
@@ -530,7 +558,87 @@ impl Fit {
         }
         (self.assemble(&a, &self.x, &d), how.join("; "))
     }
+
+    /// Two-sided projected completion: `D = H + Y` with `H = X A⁻¹ Xᵀ` and `Y` the
+    /// Frobenius projection of the prior's `D_p − H` onto the Loewner interval
+    /// `[e^{−τ} S_p, e^{τ} S_p]` (`S_p` the prior's Schur complement), computed by
+    /// Dykstra's alternating projections (which converge to the projection onto
+    /// the intersection, unlike plain alternation). The set of such `D` is convex,
+    /// so the unexcited error cannot grow whenever the truth's `D` lies in it
+    /// (its Schur complement within `e^{±τ}` of the prior's, `A`, `X` close to
+    /// the truth). A final one-sided step guarantees `S ⪰ e^{−τ} S_p ≻ 0` (PD).
+    fn band_projected_completion(&self, tau: f64) -> (M6, String) {
+        let r = self.r;
+        if r == 6 {
+            return self.schur_completion();
+        }
+        let (a, clipped, floor) = self.pd_excited_block();
+        let a_inv = a
+            .clone()
+            .try_inverse()
+            .unwrap_or_else(|| DMatrix::zeros(r, r));
+        let h = &self.x * a_inv * self.x.transpose();
+        let sp = self.prior_schur();
+        let lo = &sp * (-tau).exp();
+        let hi = &sp * tau.exp();
+        let clip = |m: DMatrix<f64>, up: bool| {
+            let e = SymmetricEigen::new((&m + m.transpose()) * 0.5);
+            let v = e
+                .eigenvalues
+                .map(|x| if up { x.max(0.0) } else { x.min(0.0) });
+            &e.eigenvectors * DMatrix::from_diagonal(&v) * e.eigenvectors.transpose()
+        };
+        // P1: onto {Y ⪰ lo}; P2: onto {Y ⪯ hi}.
+        let p1 = |y: &DMatrix<f64>| &lo + clip(y - &lo, true);
+        let p2 = |y: &DMatrix<f64>| &hi + clip(y - &hi, false);
+        let y0 = &self.dp - &h;
+        let inside = |y: &DMatrix<f64>| (p1(y) - y).norm() + (p2(y) - y).norm() <= 1e-14 * y.norm();
+        let (y, iters) = if inside(&y0) {
+            (y0.clone(), 0)
+        } else {
+            let mut x = y0.clone();
+            let mut p = DMatrix::zeros(6 - r, 6 - r);
+            let mut q = DMatrix::zeros(6 - r, 6 - r);
+            let mut it = 0;
+            for k in 1..=5000 {
+                it = k;
+                let yk = p1(&(&x + &p));
+                p = &x + &p - &yk;
+                let xn = p2(&(&yk + &q));
+                q = &yk + &q - &xn;
+                let step = (&xn - &x).norm();
+                x = xn;
+                if step <= 1e-11 * x.norm().max(1e-300) {
+                    break;
+                }
+            }
+            (p1(&x), it)
+        };
+        let d = &h + &y;
+        let mut how = Vec::new();
+        if clipped > 0 {
+            how.push(format!(
+                "{clipped} eigenvalue(s) of the excited block raised to {floor:.3e} mm/N"
+            ));
+        }
+        if iters == 0 {
+            how.push(format!("none needed (the prior's unexcited block completes the data fit with a Schur complement within e^±{tau:.2} of the prior's)"));
+        } else {
+            how.push(format!(
+                "unexcited block moved by {:.3e} mm/N (scaled Frobenius), the smallest change that keeps its Schur complement within e^±{tau:.2} of the prior's ({iters} Dykstra iterations)",
+                (&d - &self.dp).norm()
+            ));
+        }
+        (self.assemble(&a, &self.x, &d), how.join("; "))
+    }
+
 }
+
+/// Half-width of the schur-band estimator's band in units of the population"""
+
+/// dispersion: 2 SD, i.e. about the 95% range of one direction of a specimen
+/// drawn from the population (log scale).
+pub const SCHUR_BAND_SD: f64 = 3.0;
 
 /// Floor of the unexcited Schur complement in the projected completion, as a
 /// fraction of the prior's (Loewner order).
@@ -582,6 +690,18 @@ pub fn personalise(
             }
         }
         Estimator::SchurCompletion => f.schur_completion(),
+        Estimator::RegularisedLsBand => {
+            let delta = dispersion.unwrap_or(opts.default_dispersion).max(1e-6);
+            // The specimen's own dispersion as the data show it: the affine
+            // distance the fitted excited terms moved the prior (Schur
+            // completion, Schur complement unchanged), per dimension of those
+            // terms. A knee outside the population (e.g. ACL-deficient under an
+            // intact prior) widens the band instead of being forced into it.
+            let (cb, _) = f.schur_completion();
+            let dims = (f.r * (f.r + 1) / 2 + f.r * (6 - f.r)) as f64;
+            let observed = affine_distance(&ps, &cb)? / dims.sqrt();
+            f.band_projected_completion(opts.schur_band_sd * delta.max(observed))
+        }
         Estimator::AffineShrinkage => {
             let (cb, how) = f.schur_completion();
             let dist = affine_distance(&ps, &cb)?;
@@ -924,7 +1044,7 @@ pub fn read_dataset(path: &std::path::Path) -> Result<(Dataset, Source)> {
 /// `laxity personalise --population FILE --session FILE [--out FILE] [--json] ...`.
 pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
     use lexopt::prelude::*;
-    let usage = "usage: laxity personalise --population FILE --session FILE [--condition NAME] [--estimator regularised_ls|regularised_ls_backtrack|schur_completion|affine_shrinkage] [--out FILE] [--json]\n\nPersonalise the population prior at the session's flexion angle with its clinical tests (lachman, pivot_shift). --session takes a session file or a plain CSV (.csv; give --condition then). Only the excited load directions are fitted; every other term stays at (or is derived from) the prior, and the report says which.";
+    let usage = "usage: laxity personalise --population FILE --session FILE [--condition NAME] [--estimator regularised_ls_band|regularised_ls|regularised_ls_backtrack|schur_completion|affine_shrinkage] [--out FILE] [--json]\n\nPersonalise the population prior at the session's flexion angle with its clinical tests (lachman, pivot_shift). --session takes a session file or a plain CSV (.csv; give --condition then). Only the excited load directions are fitted; every other term stays at (or is derived from) the prior, and the report says which.";
     let mut pop: Option<std::path::PathBuf> = None;
     let mut sess: Option<std::path::PathBuf> = None;
     let mut out: Option<std::path::PathBuf> = None;
@@ -942,7 +1062,7 @@ pub fn cmd(mut args: lexopt::Parser) -> Result<()> {
                 let v = args.value()?.string()?;
                 opts.estimator = Estimator::parse(&v).ok_or_else(|| {
                     Error::new(format!(
-                        "--estimator: `{v}` is not regularised_ls, regularised_ls_backtrack, schur_completion or affine_shrinkage"
+                        "--estimator: `{v}` is not regularised_ls_band, regularised_ls, regularised_ls_backtrack, schur_completion or affine_shrinkage"
                     ))
                 })?;
             }

@@ -339,3 +339,38 @@ fn intact_prior_moves_toward_the_published_acl_deficient_knee() {
         assert!(ua <= ub, "{set:?}: unexcited {ua} vs {ub}");
     }
 }
+
+/// Why the band estimator is the default: on the same simulated specimens it
+/// keeps the one-sided estimator's excited error and unexcited guarantee but is
+/// closer to the truth in the affine-invariant metric (mean over specimens),
+/// because the unexcited Schur complement is kept near the prior's.
+#[test]
+fn band_estimator_is_closer_to_the_truth_as_a_stiffness_than_the_one_sided_one() {
+    let prior = prior30();
+    let rows = benchmark(&BenchConfig {
+        specimens: 20,
+        sigma: 0.3,
+        seed: 3,
+        prior,
+        flexion_deg: 30.0,
+        noise: Noise::default(),
+        options: Options::default(),
+    })
+    .unwrap();
+    for set in [TestSet::Lachman, TestSet::Both] {
+        let get = |e: Estimator| {
+            rows.iter()
+                .find(|r| r.estimator == e && r.test_set == set)
+                .unwrap()
+        };
+        let (band, one) = (get(Estimator::RegularisedLsBand), get(Estimator::RegularisedLs));
+        assert!(
+            band.affine_after < one.affine_after,
+            "{set:?}: affine {} vs {}",
+            band.affine_after,
+            one.affine_after
+        );
+        assert!(band.unexcited_ratio_max <= 1.0 + 1e-9);
+        assert!(band.excited_after <= 1.01 * one.excited_after);
+    }
+}
