@@ -631,13 +631,14 @@ impl Fit {
         }
         (self.assemble(&a, &self.x, &d), how.join("; "))
     }
-
 }
 
-/// Half-width of the schur-band estimator's band in units of the population"""
-
-/// dispersion: 2 SD, i.e. about the 95% range of one direction of a specimen
-/// drawn from the population (log scale).
+/// Half-width of the band of [`Estimator::RegularisedLsBand`] in units of the
+/// dispersion (the population's, or the specimen's own as the data show it,
+/// whichever is larger): 3 SD, the conventional "virtually all of the
+/// population" range of one direction (log scale). The benchmark measured 2 SD
+/// too: it raised the unexcited error of one pivot-shift specimen (max ratio
+/// 1.0021), so the wider band is the default.
 pub const SCHUR_BAND_SD: f64 = 3.0;
 
 /// Floor of the unexcited Schur complement in the projected completion, as a

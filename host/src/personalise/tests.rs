@@ -363,7 +363,10 @@ fn band_estimator_is_closer_to_the_truth_as_a_stiffness_than_the_one_sided_one()
                 .find(|r| r.estimator == e && r.test_set == set)
                 .unwrap()
         };
-        let (band, one) = (get(Estimator::RegularisedLsBand), get(Estimator::RegularisedLs));
+        let (band, one) = (
+            get(Estimator::RegularisedLsBand),
+            get(Estimator::RegularisedLs),
+        );
         assert!(
             band.affine_after < one.affine_after,
             "{set:?}: affine {} vs {}",
