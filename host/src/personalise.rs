@@ -16,10 +16,11 @@
 //! of the unexcited DoFs with the excited ones held (`K_NN⁻¹`); `S_p` is the prior's.
 //! * [`Estimator::RegularisedLsBand`] (**default**): `D` is the Frobenius
 //!   projection of the prior's `D_p` onto the convex set
-//!   `{D : e^{−τ} S_p ⪯ D − H ⪯ e^{τ} S_p}` (Dykstra's alternating projections);
-//!   `D = D_p` when it is already inside. Projection onto a convex set never
+//!   `{D : e^{−τ} S_p ⪯ D − H ⪯ e^{τ} S_p}` (log-barrier interior-point method;
+//!   `D = D_p` when it is already inside). Projection onto a convex set never
 //!   increases the distance to a member, so the unexcited error cannot grow when
-//!   the truth's Schur complement is within `e^{±τ}` of the prior's;
+//!   the truth's Schur complement is within `e^{±τ}` of the prior's (and `A`,
+//!   `X` are close to the truth); `S ⪰ e^{−τ} S_p ≻ 0`, so the result is PD.
 //!   `τ = 3 × max(δ, δ_obs)` with `δ` the population dispersion and `δ_obs` the
 //!   specimen's own as the data show it (affine distance of the Schur
 //!   completion from the prior per dimension of the excited terms), so a knee
@@ -49,14 +50,20 @@
 //! i.e. a nearly singular `S_p`; keeping `D_p` while the coupling terms change
 //! moves `S` by `H_p − H`, which `S_p` cannot absorb, so the one-sided
 //! estimator's completion is far from the truth as a stiffness (affine
-//! distance to the truth 1.35 → 7.0 with Lachman data; PAD translational
-//! springs, mean |ln(estimate / truth)|, 0.24 → 1.7). The band halves both
-//! (affine 1.35 → 3.1, springs 0.24 → 0.74 with Lachman data; pivot shift:
-//! affine 1.40 → 1.46) and lowers the mean unexcited error, with the same
-//! excited error; it does not reach the Schur completion's affine distance
-//! (1.19), which needs the unexcited terms to move freely. Use
+//! distance to the truth, prior → estimate, 1.35 → 7.0 with Lachman data,
+//! 1.31 → 6.3 with both tests; PAD translational springs, mean
+//! |ln(estimate / truth)|, 0.24 → 1.7). The band brings both close to the
+//! prior's (affine 1.35 → 1.97 Lachman, 1.40 → 1.46 pivot shift, 1.31 → 1.64
+//! both; springs 0.24 → 0.28 / 0.35 / 0.29) and lowers the mean unexcited
+//! error, with the same excited error. It does not reach the Schur
+//! completion's affine distance (1.19 / 0.94 / 0.69), which needs the
+//! unexcited terms to move freely, and for a knee far outside the population
+//! (the published ACL-deficient matrix under the intact prior) it is further
+//! from the truth in the affine metric than the one-sided estimator (Lachman
+//! 12.9 → 16.0 vs 9.3), though its unexcited terms still improve. Use
 //! `--estimator schur_completion` when the PAD springs or the stiffness matter
-//! more than the guarantee on the unexcited terms.
+//! more than the guarantee on the unexcited terms, `regularised_ls` for the
+//! one-sided variant.
 
 use crate::dataset::{Dataset, MatrixRecord, Provenance, Source, TestData, Units};
 use crate::decompose::{
@@ -562,11 +569,12 @@ impl Fit {
     /// Two-sided projected completion: `D = H + Y` with `H = X A⁻¹ Xᵀ` and `Y` the
     /// Frobenius projection of the prior's `D_p − H` onto the Loewner interval
     /// `[e^{−τ} S_p, e^{τ} S_p]` (`S_p` the prior's Schur complement), computed by
-    /// Dykstra's alternating projections (which converge to the projection onto
-    /// the intersection, unlike plain alternation). The set of such `D` is convex,
-    /// so the unexcited error cannot grow whenever the truth's `D` lies in it
-    /// (its Schur complement within `e^{±τ}` of the prior's, `A`, `X` close to
-    /// the truth). A final one-sided step guarantees `S ⪰ e^{−τ} S_p ≻ 0` (PD).
+    /// [`band_projection`] (interior point; every iterate inside the band), with
+    /// Dykstra's alternating projections as the fallback. The set of such `D` is
+    /// convex, so the unexcited error cannot grow whenever the truth's `D` lies in
+    /// it (its Schur complement within `e^{±τ}` of the prior's, `A`, `X` close to
+    /// the truth). The fallback ends with the one-sided step, so `S ⪰ e^{−τ} S_p
+    /// ≻ 0` (PD) either way.
     fn band_projected_completion(&self, tau: f64) -> (M6, String) {
         let r = self.r;
         if r == 6 {
@@ -593,8 +601,10 @@ impl Fit {
         let p2 = |y: &DMatrix<f64>| &hi + clip(y - &hi, false);
         let y0 = &self.dp - &h;
         let inside = |y: &DMatrix<f64>| (p1(y) - y).norm() + (p2(y) - y).norm() <= 1e-14 * y.norm();
-        let (y, iters) = if inside(&y0) {
-            (y0.clone(), 0)
+        let (y, iters, method) = if inside(&y0) {
+            (y0.clone(), 0, "")
+        } else if let Some((y, steps)) = band_projection(&y0, &lo, &hi) {
+            (y, steps, "interior-point Newton steps")
         } else {
             let mut x = y0.clone();
             let mut p = DMatrix::zeros(6 - r, 6 - r);
@@ -612,7 +622,7 @@ impl Fit {
                     break;
                 }
             }
-            (p1(&x), it)
+            (p1(&x), it, "Dykstra iterations")
         };
         let d = &h + &y;
         let mut how = Vec::new();
@@ -625,11 +635,103 @@ impl Fit {
             how.push(format!("none needed (the prior's unexcited block completes the data fit with a Schur complement within e^±{tau:.2} of the prior's)"));
         } else {
             how.push(format!(
-                "unexcited block moved by {:.3e} mm/N (scaled Frobenius), the smallest change that keeps its Schur complement within e^±{tau:.2} of the prior's ({iters} Dykstra iterations)",
+                "unexcited block moved by {:.3e} mm/N (scaled Frobenius), the smallest change that keeps its Schur complement within e^±{tau:.2} of the prior's ({iters} {method})",
                 (&d - &self.dp).norm()
             ));
         }
         (self.assemble(&a, &self.x, &d), how.join("; "))
+    }
+}
+
+/// Frobenius projection of the symmetric `y0` onto the Loewner interval
+/// `{Y : l ⪯ Y ⪯ u}` (`l ≺ u`), by a log-barrier interior-point method with
+/// Newton steps: minimise `½‖Y − y0‖² − μ (ln det(Y − l) + ln det(u − Y))` for
+/// decreasing `μ`, starting at `(l + u)/2`. Every iterate is strictly inside
+/// the interval (so the result satisfies the band exactly), and the final `μ`
+/// bounds the suboptimality: `½‖Y − Y*‖² ≤ 2 n μ`. Why not alternating
+/// projections: with a nearly singular `l`, `u` the interval is thin in one
+/// direction and Dykstra's method needs 10⁴–10⁵ iterations. Returns the
+/// projection and the number of Newton steps, or `None` if the very first
+/// step fails numerically (the caller then falls back to Dykstra).
+fn band_projection(
+    y0: &DMatrix<f64>,
+    l: &DMatrix<f64>,
+    u: &DMatrix<f64>,
+) -> Option<(DMatrix<f64>, usize)> {
+    use nalgebra::{Cholesky, DVector};
+    let n = y0.nrows();
+    let sym = |m: DMatrix<f64>| (&m + m.transpose()) * 0.5;
+    let logdet = |m: &DMatrix<f64>| -> Option<f64> {
+        let c = Cholesky::new(m.clone())?;
+        Some(2.0 * c.l().diagonal().iter().map(|v| v.ln()).sum::<f64>())
+    };
+    let obj = |y: &DMatrix<f64>, mu: f64| -> Option<f64> {
+        Some(0.5 * (y - y0).norm_squared() - mu * (logdet(&(y - l))? + logdet(&(u - y))?))
+    };
+    let mut y = sym((l + u) * 0.5);
+    let scale = (y0 - &y).norm().max((u - l).norm()).max(1e-300);
+    // Suboptimality target: ‖Y − Y*‖ ≲ 1e-10 · scale.
+    let mu_end = (1e-10 * scale).powi(2) / (4.0 * n as f64);
+    let mut mu = scale * scale;
+    let mut steps = 0;
+    // A numerical failure at small μ (the Hessian's condition grows like 1/μ)
+    // ends the search at the current iterate: strictly inside the band, and
+    // within the previous stage's suboptimality bound. Before any step: `None`.
+    let done = |y: DMatrix<f64>, steps: usize| (steps > 0).then_some((y, steps));
+    loop {
+        for _ in 0..100 {
+            let Some(ca) = Cholesky::new(&y - l) else {
+                return done(y, steps);
+            };
+            let a = ca.inverse();
+            let Some(cb) = Cholesky::new(u - &y) else {
+                return done(y, steps);
+            };
+            let b = cb.inverse();
+            let g = sym(&y - y0 - (&a - &b) * mu);
+            let h =
+                DMatrix::<f64>::identity(n * n, n * n) + (a.kronecker(&a) + b.kronecker(&b)) * mu;
+            let gv = DVector::from_column_slice(g.as_slice());
+            // Rounding can make the ill-conditioned Hessian look indefinite at
+            // small μ: fall back to LU (backward stable; the line search
+            // guards the step).
+            let dv = match Cholesky::new(h.clone()) {
+                Some(ch) => -ch.solve(&gv),
+                None => match h.lu().solve(&gv) {
+                    Some(v) => -v,
+                    None => return done(y, steps),
+                },
+            };
+            let d = sym(DMatrix::from_column_slice(n, n, dv.as_slice()));
+            let slope = gv.dot(&dv);
+            steps += 1;
+            if -slope <= 1e-30 * scale * scale {
+                break;
+            }
+            let Some(f0) = obj(&y, mu) else {
+                return done(y, steps);
+            };
+            let mut t = 1.0;
+            let mut accepted = false;
+            for _ in 0..60 {
+                let yt = &y + &d * t;
+                if let Some(ft) = obj(&yt, mu) {
+                    if ft <= f0 + 0.25 * t * slope {
+                        y = yt;
+                        accepted = true;
+                        break;
+                    }
+                }
+                t *= 0.5;
+            }
+            if !accepted || -slope <= 1e-3 * mu {
+                break;
+            }
+        }
+        if mu <= mu_end {
+            return Some((y, steps));
+        }
+        mu = (mu * 0.1).max(mu_end);
     }
 }
 

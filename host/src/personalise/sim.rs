@@ -330,7 +330,7 @@ pub fn format_table(rows: &[BenchRow]) -> String {
     );
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {:.3} / {:.4} | {:.3} → {:.3} |\n",
+            "| {} | {} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {:.3} / {:.6} | {:.3} → {:.3} |\n",
             r.test_set.name(),
             r.estimator.name(),
             r.excited_before,

@@ -377,3 +377,52 @@ fn band_estimator_is_closer_to_the_truth_as_a_stiffness_than_the_one_sided_one()
         assert!(band.excited_after <= 1.01 * one.excited_after);
     }
 }
+
+fn random_spd(n: usize, cond_log10: f64, rng: &mut Rng) -> DMatrix<f64> {
+    // Random orthogonal basis (QR of a normal matrix), eigenvalues log-spread
+    // over `cond_log10` decades.
+    let g = DMatrix::from_fn(n, n, |_, _| rng.normal());
+    let q = g.qr().q();
+    let ev = DMatrix::from_diagonal(&nalgebra::DVector::from_fn(n, |i, _| {
+        10f64.powf(-cond_log10 * i as f64 / (n - 1).max(1) as f64)
+    }));
+    let m = &q * ev * q.transpose();
+    (&m + m.transpose()) * 0.5
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    /// The band projection is what the unexcited guarantee rests on: its result
+    /// lies in the Loewner interval and is no further from any member of the
+    /// interval than the input was (non-expansive toward the set) and no member is
+    /// closer to the input (it is the projection), also when the
+    /// interval is thin in one direction (nearly singular Schur complement).
+    #[test]
+    fn band_projection_is_inside_and_never_moves_away_from_members(
+        seed in 0u64..1_000_000, n in 2usize..6, cond in 0.0f64..5.0, tau in 0.2f64..1.5, spread in 0.1f64..3.0
+    ) {
+        let mut rng = Rng::new(seed);
+        let s = random_spd(n, cond, &mut rng);
+        let (lo, hi) = (&s * (-tau).exp(), &s * tau.exp());
+        let e = nalgebra::SymmetricEigen::new(s.clone());
+        let s_h = &e.eigenvectors * DMatrix::from_diagonal(&e.eigenvalues.map(f64::sqrt)) * e.eigenvectors.transpose();
+        let s_ih = &e.eigenvectors * DMatrix::from_diagonal(&e.eigenvalues.map(|v| 1.0 / v.sqrt())) * e.eigenvectors.transpose();
+        let g = DMatrix::from_fn(n, n, |_, _| rng.normal() * spread);
+        let y0 = &s + (&g + g.transpose()) * (0.5 * s.norm());
+        let (y, _) = band_projection(&y0, &lo, &hi).expect("projection");
+        let rel = nalgebra::SymmetricEigen::new(&s_ih * &y * &s_ih).eigenvalues;
+        for v in rel.iter() {
+            proptest::prop_assert!(*v >= (-tau).exp() * (1.0 - 1e-9) && *v <= tau.exp() * (1.0 + 1e-9), "relative eigenvalue {v} outside e^±{tau}");
+        }
+        for _ in 0..10 {
+            let q = DMatrix::from_fn(n, n, |_, _| rng.normal()).qr().q();
+            let w = DMatrix::from_diagonal(&nalgebra::DVector::from_fn(n, |_, _| (tau * (2.0 * rng.uniform() - 1.0)).exp()));
+            let z = &s_h * (&q * w * q.transpose()) * &s_h;
+            let (after, before) = ((&y - &z).norm(), (&y0 - &z).norm());
+            proptest::prop_assert!(after <= before * (1.0 + 1e-9) + 1e-12 * s.norm(), "member moved away: {after} > {before}");
+            // And it is the closest member (the projection, not just any member).
+            let (d_y, d_z) = ((&y - &y0).norm(), (&z - &y0).norm());
+            proptest::prop_assert!(d_y <= d_z * (1.0 + 1e-9) + 1e-12 * s.norm(), "a member is closer: {d_z} < {d_y}");
+        }
+    }
+}
