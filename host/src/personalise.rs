@@ -1052,6 +1052,12 @@ pub fn to_record(
     if let Some(t) = p.shrinkage_t {
         params.push(format!("shrinkage_t={t}"));
     }
+    if p.estimator == Estimator::RegularisedLsBand {
+        params.push(format!("schur_band_sd={}", opts.schur_band_sd));
+    }
+    if p.estimator == Estimator::RegularisedLs {
+        params.push(format!("projection_kappa={}", opts.projection_kappa));
+    }
     MatrixRecord {
         compliance: to_array(&p.compliance),
         stiffness: p
