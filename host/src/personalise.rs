@@ -1100,7 +1100,7 @@ pub fn to_record(
 
 /// Read a data set from a plain CSV (`.csv`) or a session file (anything else).
 pub fn read_dataset(path: &std::path::Path) -> Result<(Dataset, Source)> {
-    use crate::dataset::{Subject, TestData};
+    use crate::dataset::Subject;
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
     let src = Source::of_file(path, &bytes);
     let is_csv = path
@@ -1121,25 +1121,7 @@ pub fn read_dataset(path: &std::path::Path) -> Result<(Dataset, Source)> {
             },
         )
     };
-    let tests = groups
-        .into_iter()
-        .enumerate()
-        .map(|(i, g)| TestData {
-            kind: g.kind,
-            flexion_deg: g.flexion_deg,
-            time_s: g.rows.iter().map(|r| r.time_s).collect(),
-            load: g.rows.iter().map(|r| r.load).collect(),
-            displacement: g.rows.iter().map(|r| r.displacement).collect(),
-            origin: format!(
-                "{}: test {} ({} at {} deg, line {})",
-                path.display(),
-                i + 1,
-                g.kind,
-                g.flexion_deg,
-                g.first_line
-            ),
-        })
-        .collect();
+    let tests = crate::csv::tests_of_groups(&groups, path);
     Ok((
         Dataset {
             subject,
