@@ -308,9 +308,33 @@ pub fn render(s: &DemoSummary) -> String {
 
 const USAGE: &str = "usage: laxity demo [--out DIR] [--seed N]
 Simulate intact and ACL-deficient virtual knees at 0, 15, 30, 60 and 90 deg, pre-process, fit,
-cross-validate and predict the Lachman test; writes matrices, QC tables and summary.json to DIR
-(default laxity-demo/).
+cross-validate and predict the Lachman test; writes matrices, QC tables, recovered_vs_true.txt,
+summary.json and report.html to DIR (default laxity-demo/). Then runs the same pipeline on the same
+knee made linear and measured with ideal sensors (DIR/ideal-linear/), a check that the fit recovers
+the truth when the data allow it.
 ";
+
+/// One line on the ideal-linear solver check: what the fit recovers when nothing but the
+/// protocol limits what the data determine.
+pub fn render_solver_check(s: &DemoSummary) -> String {
+    let max = |f: fn(&DemoRow) -> f64| s.rows.iter().map(f).fold(0.0_f64, f64::max);
+    let mut ranks: Vec<usize> = s.rows.iter().map(|r| r.identified_rank).collect();
+    ranks.sort_unstable();
+    ranks.dedup();
+    format!(
+        "solver check (same knees, linear, ideal sensors; {}): identified rank {} in {} groups, \
+         max ΔN load {:.1e} %, max ΔN held {:.1e} %\n",
+        s.out_dir,
+        ranks
+            .iter()
+            .map(|r| r.to_string())
+            .collect::<Vec<_>>()
+            .join("/"),
+        s.rows.len(),
+        max(|r| r.delta_norm_subspace_pct),
+        max(|r| r.delta_norm_clamped_pct),
+    )
+}
 
 /// `laxity demo`.
 pub fn cmd_demo(mut args: lexopt::Parser) -> Result<()> {
@@ -342,6 +366,12 @@ pub fn cmd_demo(mut args: lexopt::Parser) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     println!("report: {}", crate::report::page_path(&out).display());
+    let ideal = SimConfig {
+        seed,
+        ..SimConfig::ideal_linear()
+    };
+    let check = run_config(&out.join("ideal-linear"), &ideal)?;
+    print!("{}", render_solver_check(&check));
     Ok(())
 }
 

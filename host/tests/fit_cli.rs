@@ -145,6 +145,19 @@ fn demo_names_its_folder_and_writes_every_group() {
         );
     }
     assert!(stdout.contains("intact") && stdout.contains("acl_deficient"));
+    // The solver check: the same knees made linear and measured ideally are recovered on
+    // everything position-control tests determine (rank 5, FE held).
+    assert!(stdout.contains("solver check"), "{stdout}");
+    let ideal: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("ideal-linear").join("summary.json")).unwrap(),
+    )
+    .unwrap();
+    let rows = ideal["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 10);
+    for r in rows {
+        assert_eq!(r["identified_rank"].as_u64(), Some(5), "{r}");
+        assert!(r["delta_norm_clamped_pct"].as_f64().unwrap() < 1e-6, "{r}");
+    }
     let (ok, _, stderr) = laxity(&["demo", "--seed", "x"]);
     assert!(!ok && stderr.contains("--seed"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
