@@ -47,8 +47,10 @@ pub const THESIS_SPECIMEN: &str = "thesis";
 /// i.e. ±3.2e-3 mm/N in scaled units (ℓ = 80 mm), so eigenvalues below ~1e-2
 /// mm/N are not determined by the tables at all. A floor near zero would give
 /// rotational stiffnesses of ~1e11 N·mm/rad and every constrained test would stop
-/// at its first samples (with 1e-6, 44 of 50 intact position tests reverse on
-/// ultimate load and the session holds 43 % fewer samples). The price: the floor is
+/// at its first samples. Measured with 1e-6 instead: 38 of 50 intact position
+/// tests reverse on ultimate load (36 with 1e-4), and in `laxity demo` only 5 to 8
+/// of 12 tests pass QC at 15-90° and the identified rank drops to 1-3 (2-5 with
+/// 1e-4); even the ideal linear knee loses rank. The price: the floor is
 /// not small for every term. In Frobenius norm each matrix moves by ≈ 1e-4 of its
 /// size, but small translational terms move by up to ≈ 17 % (ACL-deficient 90°),
 /// and matrices positive definite as printed but with an eigenvalue below the floor
