@@ -71,10 +71,18 @@ pub struct PopulationModel {
     pub provenance: Provenance,
 }
 
+/// The text of a JSON file; a binary file (a session given by mistake) is named as not `what`.
+fn read_json_text(path: &Path, what: &str) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    String::from_utf8(bytes).map_err(|_| Error::file(path, format!("not {what}: not UTF-8 text")))
+}
+
 /// Read a matrix JSON file (`MatrixRecord`), naming the file in any error.
 pub fn read_matrix_record(path: &Path) -> Result<MatrixRecord> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let text = read_json_text(
+        path,
+        "a matrix file (JSON from `laxity fit` or `laxity personalise`)",
+    )?;
     let rec: MatrixRecord = serde_json::from_str(&text)
         .map_err(|e| Error::line(path, e.line(), format!("not a matrix file: {e}")))?;
     check_matrix(&rec.compliance, path, "compliance")?;
@@ -365,8 +373,10 @@ impl PopulationModel {
 
     /// Read a population file.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+        let text = read_json_text(
+            path,
+            "a population file (JSON from `laxity population build`)",
+        )?;
         Self::from_json(&text, path)
     }
 

@@ -313,3 +313,29 @@ fn import_export_round_trip_through_the_binary() {
     assert!(err.contains("cannot create session file"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A file of the wrong kind given to a command that reads JSON (a session to
+/// `decompose`, `personalise --population`, `report`; a binary or JSON file where a
+/// matrix or population is expected) is named as the wrong kind of file.
+#[test]
+fn wrong_kind_of_file_is_named() {
+    let d = tmpdir("kind");
+    let session = d.join("good.lxs");
+    good_session(&d);
+    let s = session.to_str().unwrap();
+    assert_one_line_error(&["decompose", s], &session, "not a matrix file");
+    assert_one_line_error(
+        &["personalise", "--population", s, "--session", s],
+        &session,
+        "not a population file",
+    );
+    let other = d.join("other.json");
+    std::fs::write(&other, b"{\"a\": 1}").unwrap();
+    let o = other.to_str().unwrap();
+    assert_one_line_error(&["decompose", o], &other, "not a matrix file");
+    assert_one_line_error(
+        &["personalise", "--population", o, "--session", s],
+        &other,
+        "not a population file",
+    );
+}
