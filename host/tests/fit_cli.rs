@@ -214,3 +214,46 @@ fn nan_missing_dof_and_mixed_flexion_are_named() {
         at60.notes
     );
 }
+
+/// The anatomical weight of ch5-cholesky is the inter-epicondylar distance given with
+/// `--epicondylar` (default: `--ell`), and the option is refused with any other method.
+#[test]
+fn anatomical_weight_is_the_epicondylar_distance() {
+    let c = synth::random_compliance(&mut Rng::new(8), 80.0, 0.02, 0.5);
+    let tests = synth::position_tests(&c, 30.0, &SynthOptions::noise_free(), &mut Rng::new(2));
+    let p = write("anatomical.csv", &tests);
+    let notes_of = |extra: &[&str]| {
+        let out = p.with_file_name(format!("anatomical-{}.json", extra.len()));
+        let mut args = vec![
+            "fit",
+            p.to_str().unwrap(),
+            "--condition",
+            "intact",
+            "--method",
+            "ch5-cholesky-anatomical",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let (ok, _, stderr) = laxity(&args);
+        assert!(ok, "{stderr}");
+        let m: MatrixRecord =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        m.notes.join("\n")
+    };
+    let default = notes_of(&[]);
+    assert!(default.contains("w = 80.000 mm"), "{default}");
+    let given = notes_of(&["--epicondylar", "95"]);
+    assert!(given.contains("w = 95.000 mm"), "{given}");
+    let (ok, _, stderr) = laxity(&["fit", p.to_str().unwrap(), "--epicondylar", "95"]);
+    assert!(!ok && stderr.contains("--epicondylar"), "{stderr}");
+    let (ok, _, stderr) = laxity(&[
+        "fit",
+        p.to_str().unwrap(),
+        "--method",
+        "ch5-cholesky-anatomical",
+        "--epicondylar",
+        "-3",
+    ]);
+    assert!(!ok && stderr.contains("--epicondylar"), "{stderr}");
+}

@@ -130,6 +130,7 @@ pub fn parse_common(mut args: lexopt::Parser, usage: &str) -> Result<Option<Comm
         json: false,
     };
     let mut method: Option<String> = None;
+    let mut epicondylar_mm: Option<f64> = None;
     while let Some(arg) = args.next()? {
         match arg {
             Long("method") => method = Some(args.value()?.string()?),
@@ -148,6 +149,17 @@ pub fn parse_common(mut args: lexopt::Parser, usage: &str) -> Result<Option<Comm
                     .ok_or_else(|| Error::new(format!("--ell: `{v}` is not a length in mm")))?;
                 c.opts.preprocess.ell_mm = c.opts.ell_mm;
             }
+            Long("epicondylar") => {
+                let v = args.value()?.string()?;
+                epicondylar_mm = Some(
+                    v.parse::<f64>()
+                        .ok()
+                        .filter(|f| *f > 0.0 && f.is_finite())
+                        .ok_or_else(|| {
+                            Error::new(format!("--epicondylar: `{v}` is not a length in mm"))
+                        })?,
+                );
+            }
             Long("condition") => c.condition = Some(args.value()?.string()?),
             Long("out") => c.out = Some(args.value()?.into()),
             Long("json") => c.json = true,
@@ -159,8 +171,16 @@ pub fn parse_common(mut args: lexopt::Parser, usage: &str) -> Result<Option<Comm
             _ => return Err(arg.unexpected().into()),
         }
     }
+    if epicondylar_mm.is_some() && method.as_deref() != Some("ch5-cholesky-anatomical") {
+        return Err(Error::new(
+            "--epicondylar: the inter-epicondylar distance is the weight of --method ch5-cholesky-anatomical only",
+        ));
+    }
     if let Some(m) = method {
-        c.opts.method = Method::parse(&m, c.opts.ell_mm).ok_or_else(|| {
+        // The anatomical weight is the inter-epicondylar distance (thesis Ch. 5), by default
+        // the characteristic length.
+        let w = epicondylar_mm.unwrap_or(c.opts.ell_mm);
+        c.opts.method = Method::parse(&m, w).ok_or_else(|| {
             Error::new(format!(
                 "--method: unknown method `{m}` (ch4-qr, ch5-cholesky, ch5-cholesky-anatomical, j1, best)"
             ))
@@ -190,8 +210,11 @@ pub fn load_groups(c: &Common) -> Result<Vec<Group>> {
 
 const FIT_USAGE: &str =
     "usage: laxity fit INPUT... [--method ch4-qr|ch5-cholesky|ch5-cholesky-anatomical|j1|best]
-                  [--flexion DEG] [--condition C] [--ell MM] [--out FILE] [--json]
+                  [--flexion DEG] [--condition C] [--ell MM] [--epicondylar MM]
+                  [--out FILE] [--json]
 INPUT is a session file or a plain CSV. One matrix per condition and flexion angle.
+--ell MM is the characteristic length of the scaled coordinates (default 80 mm); --epicondylar MM
+the inter-epicondylar distance weighting ch5-cholesky-anatomical (default: --ell).
 --out FILE writes the matrix JSON (with several groups: FILE_<condition>_<angle>deg.json).
 ";
 
