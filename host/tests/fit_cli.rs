@@ -1,10 +1,11 @@
 //! `laxity fit` / `laxity validate` through the binary on plain CSV files.
 
+mod cli;
+use cli::laxity;
 use laxity_host::csv::{write_csv, Row, TestGroup};
 use laxity_host::dataset::{MatrixRecord, TestData};
 use laxity_host::fit::synth::{self, Rng, SynthOptions};
 use std::path::PathBuf;
-use std::process::Command;
 
 fn write(name: &str, tests: &[TestData]) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("laxity-fit-cli-{}", std::process::id()));
@@ -28,18 +29,6 @@ fn write(name: &str, tests: &[TestData]) -> PathBuf {
     let mut f = std::fs::File::create(&p).unwrap();
     write_csv(&mut f, &groups).unwrap();
     p
-}
-
-fn laxity(args: &[&str]) -> (bool, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_laxity"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.success(),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
 }
 
 #[test]

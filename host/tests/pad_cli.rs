@@ -3,36 +3,18 @@
 //! `population build` from the shipped model's source tables; bad input gives a
 //! one-line error and a non-zero exit.
 
+mod cli;
+use cli::{laxity, population_path};
 use laxity_host::csv::{write_csv, Row, TestGroup};
 use laxity_host::personalise::sim::{random_specimen, simulate, Noise, Rng, TestSet};
 use laxity_host::population::PopulationModel;
 use laxity_host::spd::{to_array, M6};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn laxity(args: &[&str]) -> (bool, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_laxity"))
-        .args(args)
-        .output()
-        .expect("run laxity");
-    (
-        o.status.success(),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
 
 fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("laxity-pad-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn population_path() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("data/population.json")
-        .display()
-        .to_string()
 }
 
 fn write_tests(path: &Path, truth: &M6, set: TestSet, seed: u64) {

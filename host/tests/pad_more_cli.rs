@@ -2,6 +2,8 @@
 //! clinical commands through the `laxity` binary, each against values derived by
 //! hand or from an independent identity (not from the code under test).
 
+mod cli;
+use cli::{laxity, population_path};
 use laxity_host::csv::{write_csv, Row, TestGroup};
 use laxity_host::dataset::{MatrixRecord, Provenance, Subject, Units};
 use laxity_host::personalise::sim::{random_specimen, simulate, Noise, Rng, TestSet};
@@ -10,31 +12,11 @@ use laxity_host::spd::{to_array, M6};
 use laxity_shared::units::{Axis, Direction, TestKind, Vec6};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn laxity(args: &[&str]) -> (bool, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_laxity"))
-        .args(args)
-        .output()
-        .expect("run laxity");
-    (
-        o.status.success(),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
 
 fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("laxity-padmore-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn population_path() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("data/population.json")
-        .display()
-        .to_string()
 }
 
 fn prior30() -> M6 {
